@@ -396,7 +396,7 @@ with h5py.File(d + "/run.h5", "r") as f:
         assert p[c].shape == (16,), (c, p[c].shape)
     assert p["z"][0] == 0.5 and p["ux"][0] < 0 < p["ux"][15]
 with h5py.File(d + "/snapshot-000000120.h5", "r") as f:
-    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 1
+    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 2
     assert int(f.attrs["step"]) == 120
     pop = f["fluid/populations"]
     assert pop.shape == (16, 12, 16, 19) and pop.dtype == np.float64, pop.shape
@@ -542,5 +542,95 @@ fn xdmf_is_well_formed_and_names_existing_datasets() {
     let xml = fs::read_to_string(fluid.join("cells.xdmf")).unwrap();
     assert!(xml.contains(r#"Dimensions="6 5 4""#), "{xml}");
     assert!(!xml.contains(r#"Name="cells""#));
+    let _ = fs::remove_dir_all(&d);
+}
+
+/// A suspension with wall layers resumes bit for bit too: the snapshot carries the wall-layer
+/// anchors (which move with the walls, so re-deriving them from the placement would be wrong)
+/// and resuming never re-runs the packer. 160 steps straight equal 70 + resume to 160.
+#[test]
+fn wall_layer_suspension_resumes_bit_for_bit() {
+    let d = scratch("resume-wall");
+    let (full, half, res) = (d.join("full"), d.join("half"), d.join("res"));
+    let base: Vec<&str> = vec![
+        "run",
+        "suspension",
+        "--quiet",
+        "--set",
+        "box.size=[16,16,20]",
+        "--set",
+        "cells.radius=3",
+        "--set",
+        "cells.mesh_frequency=3",
+        "--set",
+        "cells.hematocrit=0.2",
+        "--set",
+        "cells.wall_layer=true",
+        "--set",
+        "run.sample_every=20",
+        "--set",
+        "run.warmup_strain=0.05",
+    ];
+    let with = |extra: &[&str]| -> Vec<String> {
+        base.iter().chain(extra).map(|s| s.to_string()).collect()
+    };
+    for (steps, out) in [("160", &full), ("70", &half)] {
+        let args = with(&["--steps", steps, "--out", path(out)]);
+        run_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    }
+    let stderr = run_ok(&[
+        "run",
+        "--quiet",
+        "--resume",
+        path(&half.join("snapshot-000000070.h5")),
+        "--steps",
+        "160",
+        "--out",
+        path(&res),
+    ]);
+    assert!(
+        !stderr.contains("placement:"),
+        "resume re-ran the packer:\n{stderr}"
+    );
+    let end = "snapshot-000000160.h5";
+    assert_same_state(&full.join(end), &res.join(end));
+    let (wa, _) = snapshot::read(&full.join(end)).unwrap();
+    let (wb, _) = snapshot::read(&res.join(end)).unwrap();
+    let (ca, cb) = (wa.cells.as_ref().unwrap(), wb.cells.as_ref().unwrap());
+    assert!(ca.wall_cells > 0 && ca.anchors.len() == ca.wall_cells * ca.nv());
+    let bits = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&ca.anchors), bits(&cb.anchors), "anchors differ");
+    // The packer's own wall-clock time is the one figure a resumed run cannot reproduce.
+    let strip = |dir: &Path| {
+        let mut m = summary_numbers(dir);
+        if let Some(p) = m.get_mut("placement").and_then(|p| p.as_object_mut()) {
+            p.remove("seconds");
+        }
+        m
+    };
+    assert_eq!(strip(&full), strip(&res));
+    assert_eq!(
+        fs::read_to_string(full.join("timeseries.csv")).unwrap(),
+        fs::read_to_string(res.join("timeseries.csv")).unwrap()
+    );
+    // The suspension results in run.h5 as an independent reader sees them: the histograms
+    // are densities (they integrate to 1) and the layer profiles span the box.
+    let script = r#"
+import sys, json, h5py, numpy as np
+d = sys.argv[1]
+summary = json.load(open(d + "/summary.json"))
+with h5py.File(d + "/run.h5", "r") as f:
+    h = f["histograms"]
+    w = h.attrs["theta_bin_deg"]
+    assert h["theta_deg"].shape == h["p_theta"].shape == h["p_theta_rigid"].shape
+    assert abs(np.sum(h["p_theta"][()]) * w - 1) < 1e-12
+    assert abs(np.sum(h["p_theta_rigid"][()]) * w - 1) < 1e-9
+    assert abs(np.sum(h["p_d_a"][()]) * h.attrs["taylor_bin"] - 1) < 1e-12
+    l = f["layers"]
+    assert l["z"].shape == l["ht"].shape == l["ux"].shape == (20,)
+    assert l.attrs["eta_rel"] == summary["eta_rel"]
+    assert f["bands/z"].shape == f["bands/sigma_route2"].shape
+"#;
+    python_h5py(script, &[&full]);
     let _ = fs::remove_dir_all(&d);
 }

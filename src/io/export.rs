@@ -8,7 +8,10 @@
 //! | `/` attributes | `format = "rheoscope-run"`, `format_version`, `rheoscope_version`, `preset`, `seed`, `steps`, `strain`, `stop_reason`, `plan_json`, `preset_toml`, `summary_json`; with a fluid `box` [nx, ny, nz], `tau`, `shear_rate`, `wall_speed`, `eta` |
 //! | `/summary` attributes | every finite scalar of `summary.json` |
 //! | `/timeseries` | `step`, `strain`, and one dataset per column of `timeseries.csv` (NaN where a value is undefined) |
-//! | `/profiles` | `z` (node centres k + ½), `ux` (layer-mean u_x), `stress_xz` (layer-mean σ_xz), `ux_nominal` (U(2z/L_z − 1)) |
+//! | `/profiles` | `z` (node centres k + ½), `ux` (layer-mean u_x), `stress_xz` (layer-mean σ_xz), `ux_nominal` (U(2z/L_z − 1)): the fluid at the last step |
+//! | `/histograms` | `theta_deg`, `p_theta`, `p_theta_rigid` (density per degree; Jeffery reference), `d_a`, `p_d_a` (density); bin widths as attributes; central region, after the warm-up |
+//! | `/layers` | time averages after the warm-up per layer: `z`, `ht`, `ux`, `sigma_fluid`, `sigma_route1`; attributes `samples`, `shear_rate_central`, `shear_fit_r2`, `wall_stress`, `eta_rel`, `ca`, `ca_eff` |
+//! | `/bands` | `z`, `sigma_route2` (fluid stress + cell stresslets per band) |
 //!
 //! Parts a scene does not have (no cells, no fluid, no samples) are left out.
 
@@ -18,6 +21,7 @@ use serde_json::Value;
 
 use super::hdf5::{Attr, Group};
 use super::plot::{Line, Panel};
+use crate::observe::cells::{CellObserver, TAYLOR_BIN, THETA_BIN_DEG};
 use crate::runner::Outcome;
 
 /// The `format` attribute of `run.h5`.
@@ -122,6 +126,9 @@ pub fn write_run_h5(
         pg.f64s("stress_xz", &[nz], f.stress_xz_profile());
         pg.f64s("ux_nominal", &[nz], nominal);
     }
+    if let Some(co) = o.cell_observer() {
+        write_cell_results(&mut root, co, w);
+    }
     let path = dir.join("run.h5");
     let bytes = super::hdf5::to_bytes(root).map_err(|e| super::IoError {
         path: path.display().to_string(),
@@ -130,6 +137,47 @@ pub fn write_run_h5(
     })?;
     super::write_atomic(&path, &bytes)?;
     Ok(path)
+}
+
+/// The suspension results of `run.h5`: `/histograms` (P(θ) with its rigid reference, P(D_a))
+/// and `/layers` + `/bands` (the time-averaged profiles behind η/η0 and Ca*).
+fn write_cell_results(root: &mut Group, co: &CellObserver, w: &crate::scene::World) {
+    let centres = |n: usize, width: f64| (0..n).map(|k| (k as f64 + 0.5) * width).collect();
+    if let Some((p, rigid)) = co.theta_density() {
+        let n = p.len();
+        let hg = root.group("histograms");
+        hg.attr("theta_bin_deg", Attr::F64(THETA_BIN_DEG));
+        hg.f64s("theta_deg", &[n], centres(n, THETA_BIN_DEG));
+        hg.f64s("p_theta", &[n], p);
+        hg.f64s("p_theta_rigid", &[n], rigid);
+    }
+    if let Some(p) = co.taylor_density() {
+        let n = p.len();
+        let hg = root.group("histograms");
+        hg.attr("taylor_bin", Attr::F64(TAYLOR_BIN));
+        hg.f64s("d_a", &[n], centres(n, TAYLOR_BIN));
+        hg.f64s("p_d_a", &[n], p);
+    }
+    if let Some(p) = co.profiles(w) {
+        let n = p.z.len();
+        let lg = root.group("layers");
+        lg.attr("samples", Attr::U64(p.samples))
+            .attr("shear_rate_central", Attr::F64(p.shear_rate_central))
+            .attr("shear_fit_r2", Attr::F64(p.shear_fit_r2))
+            .attr("wall_stress", Attr::F64(p.wall_stress))
+            .attr("eta_rel", Attr::F64(p.eta_rel))
+            .attr("ca", Attr::F64(p.ca))
+            .attr("ca_eff", Attr::F64(p.ca_eff));
+        lg.f64s("z", &[n], p.z);
+        lg.f64s("ht", &[n], p.ht);
+        lg.f64s("ux", &[n], p.ux);
+        lg.f64s("sigma_fluid", &[n], p.sigma_fluid);
+        lg.f64s("sigma_route1", &[n], p.sigma_route1);
+        let nb = p.band_z.len();
+        let bg = root.group("bands");
+        bg.f64s("z", &[nb], p.band_z);
+        bg.f64s("sigma_route2", &[nb], p.sigma_route2);
+    }
 }
 
 /// The time-series panels: the paper's cell observables for cell scenes, the wall stress,

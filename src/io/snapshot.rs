@@ -1,15 +1,18 @@
 //! Snapshots: the full restart state in `snapshot-<step:09>.h5`, written atomically
 //! (temporary file in the same folder, fsync, rename).
 //!
-//! Layout (format version 1; every name is read back by [`read`] and by the h5py test):
+//! Layout (format version 2; every name is read back by [`read`] and by the h5py test):
 //!
 //! | path | content |
 //! |---|---|
 //! | `/` attributes | `format = "rheoscope-snapshot"`, `format_version`, `rheoscope_version`, `step`, `strain`, `preset`, `plan_json` (the [`Plan`] as JSON), `preset_toml` (the merged TOML text) |
 //! | `/fluid` | attributes `size` [nx, ny, nz], `steps_done`, `wall_speed`, `tau`; `populations` [nz, ny, nx, 19] (canonical direction order), `force` [nz, ny, nx, 3] when the scene has a force field |
-//! | `/cells` | attributes `n_cells`, `n_vertices`; `positions`, `velocities`, `forces` [N, 3]; `energy` [n_cells] |
+//! | `/cells` | attributes `n_cells`, `n_vertices`, `wall_cells`, `min_distance` (when finite), `placement_json` (the packer's report, when packed); `positions`, `velocities`, `forces` [N, 3]; `energy` [n_cells]; `anchors` [wall_cells·nv, 3] (the wall-layer springs' anchors, which move with the walls) |
 //! | `/cells/reference` | the reference mesh: `positions` [nv, 3], `triangles` [nt, 3], `labels` [nv] |
 //! | `/observer` | attributes `state_json` (the [`Observer`] without its samples), `columns`, `n_samples`; `step` [ns], `strain` [ns], `values` [ns, ncol] |
+//!
+//! Version 2 added `wall_cells`, `anchors`, `min_distance` and `placement_json`; reading a
+//! snapshot never re-runs the packer. Version 1 files are read when they hold no wall layers.
 //!
 //! The time series is stored as datasets rather than inside the JSON because JSON has no NaN
 //! (the first sample's ω̄/γ̇ is NaN by design) and the datasets keep every value bit for bit.
@@ -22,13 +25,13 @@ use serde_json::Value;
 use super::hdf5::{Attr, Group, Reader, Values};
 use crate::membrane::{geometry, CellModel, Mesh};
 use crate::observe::{Observer, Sample};
-use crate::preset::Plan;
-use crate::scene::World;
+use crate::preset::{Plan, Population};
+use crate::scene::{Cells, World};
 
 /// The `format` attribute of a snapshot.
 pub const FORMAT: &str = "rheoscope-snapshot";
 /// The layout version this build writes and reads.
-pub const FORMAT_VERSION: u64 = 1;
+pub const FORMAT_VERSION: u64 = 2;
 
 /// Errors reading a snapshot (exit code 2).
 #[derive(Debug, thiserror::Error)]
@@ -102,7 +105,20 @@ fn encode(world: &World, observer: &Observer) -> Group {
         let n = c.x.len();
         let g = root.group("cells");
         g.attr("n_cells", Attr::U64(c.n_cells as u64))
-            .attr("n_vertices", Attr::U64(c.nv() as u64));
+            .attr("n_vertices", Attr::U64(c.nv() as u64))
+            .attr("wall_cells", Attr::U64(c.wall_cells as u64));
+        if c.min_distance.is_finite() {
+            g.attr("min_distance", Attr::F64(c.min_distance));
+        }
+        if let Some(p) = c.placement.as_ref() {
+            g.attr(
+                "placement_json",
+                Attr::Str(serde_json::to_string(p).expect("a placement report serialises")),
+            );
+        }
+        if !c.anchors.is_empty() {
+            g.f64s("anchors", &[c.anchors.len(), 3], xyz(&c.anchors));
+        }
         g.f64s("positions", &[n, 3], xyz(&c.x));
         g.f64s("velocities", &[n, 3], xyz(&c.u));
         g.f64s("forces", &[n, 3], xyz(&c.f));
@@ -189,17 +205,51 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
         None => return Err("not a rheoscope snapshot, or a damaged or truncated one (no `format` attribute at its root)".into()),
     }
     let version = r.attr_u64("/", "format_version").map_err(e)?;
-    if version != FORMAT_VERSION {
+    if !(1..=FORMAT_VERSION).contains(&version) {
         return Err(format!(
-            "snapshot format version {version}; this rheoscope {} reads version {FORMAT_VERSION}",
+            "snapshot format version {version}; this rheoscope {} reads versions 1 to {FORMAT_VERSION}",
             env!("CARGO_PKG_VERSION")
         ));
     }
     let plan_json = r.attr_str("/", "plan_json").map_err(e)?;
     let plan: Plan = serde_json::from_str(&plan_json)
         .map_err(|err| format!("its parameters (plan_json) do not parse: {err}"))?;
-    let mut world = World::new(&plan)
-        .map_err(|err| format!("its scene cannot be built by this version: {err}"))?;
+    let cells = match (&plan.cells, plan.box_size) {
+        (Some(c), Some(size)) if !plan.is_stretch() => {
+            let attrs = r.attrs("cells").map_err(e)?;
+            let count = |name: &str| match attrs.get(name) {
+                Some(Attr::U64(n)) => Ok(Some(*n as usize)),
+                None => Ok(None),
+                Some(other) => Err(format!("cells attribute {name} = {other:?} is not a count")),
+            };
+            let n_cells = count("n_cells")?.ok_or("its cells have no n_cells attribute")?;
+            let wall_cells = match count("wall_cells")? {
+                Some(n) => n,
+                None if !c.wall_layer => 0,
+                None => return Err("it was written by a rheoscope that did not store the wall-layer anchors (format 1), so the wall layers cannot be restored; rerun from the preset".into()),
+            };
+            if wall_cells > n_cells || (wall_cells > 0) != c.wall_layer || n_cells == 0 {
+                return Err(format!("its {n_cells} cells with {wall_cells} in wall layers do not match its parameters (wall_layer = {})", c.wall_layer));
+            }
+            if let Population::Count(n) = c.population {
+                if n != n_cells - wall_cells {
+                    return Err(format!(
+                        "{} free cells stored, but its parameters ask for {n}",
+                        n_cells - wall_cells
+                    ));
+                }
+            }
+            Some(Cells::unplaced(
+                c,
+                size,
+                n_cells,
+                wall_cells,
+                plan.contact_range,
+            ))
+        }
+        _ => None,
+    };
+    let mut world = World::with_cells(&plan, cells);
     world.step = r.attr_u64("/", "step").map_err(e)?;
     world.strain = r.attr_f64("/", "strain").map_err(e)?;
 
@@ -251,13 +301,6 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
     }
 
     if let Some(c) = world.cells.as_mut() {
-        let n_cells = r.attr_u64("cells", "n_cells").map_err(e)? as usize;
-        if n_cells != c.n_cells {
-            return Err(format!(
-                "{n_cells} cells stored, but its parameters build {}",
-                c.n_cells
-            ));
-        }
         // The reference mesh as stored wins over the one this build generates, so a change in
         // the mesh generator cannot silently change a resumed run.
         let rp = triples(
@@ -315,6 +358,26 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
             ));
         }
         c.energy = energy;
+        if c.wall_cells > 0 {
+            let a = triples(r.f64s("cells/anchors").map_err(e)?, "cells/anchors")?;
+            if a.len() != c.wall_cells * c.nv() {
+                return Err(format!(
+                    "cells/anchors holds {} anchors, expected {}",
+                    a.len(),
+                    c.wall_cells * c.nv()
+                ));
+            }
+            c.anchors = a;
+        }
+        if let Ok(Attr::F64(d)) = r.attr("cells", "min_distance") {
+            c.min_distance = d;
+        }
+        if let Ok(p) = r.attr_str("cells", "placement_json") {
+            c.placement = Some(
+                serde_json::from_str(&p)
+                    .map_err(|err| format!("cells placement_json does not parse: {err}"))?,
+            );
+        }
     }
 
     let state = r.attr_str("observer", "state_json").map_err(e)?;

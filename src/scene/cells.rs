@@ -72,12 +72,45 @@ pub fn reference_mesh(c: &CellsPlan) -> Mesh {
 }
 
 impl Cells {
-    /// One cell at the centre of the box with the plan's orientation (random draws from `seed`).
-    pub fn single(c: &CellsPlan, size: [usize; 3], seed: u64) -> Cells {
+    /// The cells of a plan with their model, reference data and buffers but every vertex at the
+    /// origin: `n_cells` cells, the last `wall_cells` of them in the wall layers. Placement (or a
+    /// snapshot) fills in the positions and the wall-layer anchors.
+    pub fn unplaced(
+        c: &CellsPlan,
+        size: [usize; 3],
+        n_cells: usize,
+        wall_cells: usize,
+        contact_range: f64,
+    ) -> Cells {
         let reference = reference_mesh(c);
         let model = CellModel::new(&reference, membrane_params(c));
         let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
-        let mut x = reference.positions.clone();
+        let nv = reference.positions.len();
+        let n = n_cells * nv;
+        Cells {
+            model,
+            n_cells,
+            wall_cells,
+            f: vec![[0.0; 3]; n],
+            u: vec![[0.0; 3]; n],
+            energy: vec![0.0; n_cells],
+            x: vec![[0.0; 3]; n],
+            rest_semi_axes: ell.semi_axes,
+            rest_volume: ell.volume,
+            rest_area: geometry::area(&reference.positions, &reference.triangles),
+            reference,
+            touched: Vec::new(),
+            anchors: vec![[0.0; 3]; wall_cells * nv],
+            wall_spring: c.wall_spring,
+            cell_list: (n_cells > 1).then(|| CellList::new(size, contact_range)),
+            placement: None,
+            min_distance: f64::INFINITY,
+        }
+    }
+
+    /// One cell at the centre of the box with the plan's orientation (random draws from `seed`).
+    pub fn single(c: &CellsPlan, size: [usize; 3], seed: u64) -> Cells {
+        let mut cells = Cells::unplaced(c, size, 1, 0, 0.0);
         let angles = match c.orientation {
             OrientationSpec::Angles(a) => a,
             OrientationSpec::Random => {
@@ -89,34 +122,15 @@ impl Cells {
                 ]
             }
         };
-        crate::membrane::mesh::rotate_positions(&mut x, angles);
+        cells.x = cells.reference.positions.clone();
+        crate::membrane::mesh::rotate_positions(&mut cells.x, angles);
         let centre = [
             size[0] as f64 / 2.0,
             size[1] as f64 / 2.0,
             size[2] as f64 / 2.0,
         ];
-        crate::membrane::mesh::translate_positions(&mut x, centre);
-        let nv = x.len();
-        let rest_area = geometry::area(&reference.positions, &reference.triangles);
-        Cells {
-            model,
-            n_cells: 1,
-            f: vec![[0.0; 3]; nv],
-            u: vec![[0.0; 3]; nv],
-            energy: vec![0.0; 1],
-            x,
-            rest_semi_axes: ell.semi_axes,
-            rest_volume: ell.volume,
-            rest_area,
-            reference,
-            touched: Vec::new(),
-            wall_cells: 0,
-            anchors: Vec::new(),
-            wall_spring: c.wall_spring,
-            cell_list: None,
-            placement: None,
-            min_distance: f64::INFINITY,
-        }
+        crate::membrane::mesh::translate_positions(&mut cells.x, centre);
+        cells
     }
 
     /// Builds the cells a plan asks for, with the default contact parameters.

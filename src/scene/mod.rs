@@ -84,6 +84,12 @@ impl World {
             }
             _ => None,
         };
+        Ok(World::with_cells(plan, cells))
+    }
+
+    /// The world of a plan around cells already built (placed, or to be filled from a
+    /// snapshot): the fluid starts in the developed shear flow when there are cells.
+    pub fn with_cells(plan: &Plan, cells: Option<Cells>) -> World {
         let fluid = plan.box_size.map(|size| {
             // A fluid-only scene starts at rest (reaching the steady profile is its test); cells
             // start in the developed shear flow they are to be studied in.
@@ -94,7 +100,7 @@ impl World {
             };
             Fluid::new(size, &plan.fluid, plan.wall_speed(), cells.is_some(), init)
         });
-        Ok(World {
+        World {
             plan: plan.clone(),
             fluid,
             cells,
@@ -106,7 +112,7 @@ impl World {
             step: 0,
             strain: 0.0,
             timers: None,
-        })
+        }
     }
 
     /// Nominal shear rate now.

@@ -201,7 +201,6 @@ pub fn pack(
     let params = membrane_params(c);
     let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
     let v0 = ell.volume;
-    let rest_area = geometry::area(&reference.positions, &reference.triangles);
     let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);
     let vbox = lx * ly * lz;
     let range = contact_params.range;
@@ -443,25 +442,10 @@ pub fn pack(
         relax_steps: steps,
         seconds: started.elapsed().as_secs_f64(),
     };
-    let model = CellModel::new(&reference, params);
-    let nvt = x.len();
-    Ok(Cells {
-        model,
-        n_cells,
-        wall_cells: n_wall,
-        f: vec![[0.0; 3]; nvt],
-        u: vec![[0.0; 3]; nvt],
-        energy: vec![0.0; n_cells],
-        x,
-        rest_semi_axes: ell.semi_axes,
-        rest_volume: v0,
-        rest_area,
-        reference,
-        touched: Vec::new(),
-        anchors,
-        wall_spring: c.wall_spring,
-        cell_list: (n_cells > 1).then(|| CellList::new(size, range)),
-        placement: Some(report),
-        min_distance: min_d,
-    })
+    let mut cells = Cells::unplaced(c, size, n_cells, n_wall, range);
+    cells.x = x;
+    cells.anchors = anchors;
+    cells.placement = Some(report);
+    cells.min_distance = min_d;
+    Ok(cells)
 }
