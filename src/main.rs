@@ -113,6 +113,9 @@ enum Cmd {
         /// Output folder
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run a study's heavy full version (`paper` without --quick only prints its cost)
+        #[arg(long)]
+        yes: bool,
     },
     /// List the built-in presets
     Presets,
@@ -316,7 +319,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 BenchWhat::Ibm => Err(AppError::BadInput("`bench ibm` is not there yet: `bench step --preset P` splits a step by stage, the immersed-boundary stages included".into())),
             }
         }
-        Some(Cmd::Study { name, quick, out }) => {
+        Some(Cmd::Study { name, quick, out, yes }) => {
             let out = out.unwrap_or_else(|| {
                 PathBuf::from("output").join(format!(
                     "study-{name}{}-{}",
@@ -327,8 +330,9 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             match name.as_str() {
                 "single-cell" => rheoscope::study::single_cell(quick, &out).map(|_| ()),
                 "stability" => rheoscope::study::stability::stability(quick, &out).map(|_| ()),
+                "paper" => rheoscope::study::paper::paper(quick, yes, &out).map(|_| ()),
                 _ => Err(AppError::BadInput(format!(
-                    "no study `{name}`; available: single-cell, stability"
+                    "no study `{name}`; available: single-cell, stability, paper"
                 ))),
             }
         }

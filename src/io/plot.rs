@@ -80,24 +80,46 @@ fn tick(v: f64, span: f64) -> String {
     }
 }
 
-const COLOURS: [RGBColor; 4] = [
+const COLOURS: [RGBColor; 7] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(23, 190, 207),
 ];
+
+/// How a figure is drawn: the defaults are linear axes and bare lines.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Style {
+    /// Logarithmic x axis (points with x ≤ 0 are left out).
+    pub log_x: bool,
+    /// A marker at every point of a solid line (data rather than a curve).
+    pub markers: bool,
+}
+
+/// A tick label of a log10 axis position: the value 10^v to two significant digits.
+fn log_tick(v: f64) -> String {
+    let x = 10f64.powf(v);
+    let places = (1.0 - x.log10().floor()).max(0.0) as usize;
+    format!("{x:.places$}")
+}
 
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[Panel],
     cols: usize,
+    style: Style,
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
+    // A log axis is drawn as a linear axis of log10 x with 10^v tick labels.
+    let fx = |x: f64| if style.log_x { if x > 0.0 { x.log10() } else { f64::NAN } } else { x };
     root.fill(&WHITE).map_err(e)?;
     let rows = panels.len().div_ceil(cols.max(1));
     let areas = root.split_evenly((rows.max(1), cols.max(1)));
     for (area, p) in areas.iter().zip(panels) {
-        let (x0, x1) = range(p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.0)));
+        let (x0, x1) = range(p.lines.iter().flat_map(|l| l.points.iter().map(|q| fx(q.0))));
         let (y0, y1) = range(p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.1)));
         let mut chart = ChartBuilder::on(area)
             .caption(&p.title, (FAMILY, 18))
@@ -112,7 +134,13 @@ fn draw<DB: DrawingBackend>(
             .y_desc(p.y_label.as_str())
             .label_style((FAMILY, 13))
             .x_labels(6)
-            .x_label_formatter(&|v| tick(*v, x1 - x0))
+            .x_label_formatter(&|v| {
+                if style.log_x {
+                    log_tick(*v)
+                } else {
+                    tick(*v, x1 - x0)
+                }
+            })
             .y_label_formatter(&|v| tick(*v, y1 - y0))
             .draw()
             .map_err(e)?;
@@ -122,6 +150,7 @@ fn draw<DB: DrawingBackend>(
             // Runs of finite points.
             let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
             for &(x, y) in &l.points {
+                let x = fx(x);
                 if x.is_finite() && y.is_finite() {
                     runs.last_mut().expect("one run").push((x, y));
                 } else if !runs.last().expect("one run").is_empty() {
@@ -129,10 +158,14 @@ fn draw<DB: DrawingBackend>(
                 }
             }
             for (k, run) in runs.into_iter().filter(|r| !r.is_empty()).enumerate() {
-                let style = colour.stroke_width(2);
                 let series = if l.dashed {
-                    chart.draw_series(DashedLineSeries::new(run, 6, 4, style))
-                } else if run.len() == 1 {
+                    chart.draw_series(DashedLineSeries::new(run, 6, 4, style_line(colour)))
+                } else if run.len() == 1 || style.markers {
+                    if run.len() > 1 {
+                        chart
+                            .draw_series(LineSeries::new(run.clone(), style_line(colour)))
+                            .map_err(e)?;
+                    }
                     chart.draw_series(PointSeries::of_element(
                         run,
                         3,
@@ -140,7 +173,7 @@ fn draw<DB: DrawingBackend>(
                         &|c, s, st| Circle::new(c, s, st),
                     ))
                 } else {
-                    chart.draw_series(LineSeries::new(run, style))
+                    chart.draw_series(LineSeries::new(run, style_line(colour)))
                 }
                 .map_err(e)?;
                 if k == 0 && !l.label.is_empty() {
@@ -165,6 +198,10 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
+fn style_line(c: RGBColor) -> ShapeStyle {
+    c.stroke_width(2)
+}
+
 /// Draws `panels` (in `cols` columns) into `<dir>/<stem>.png` and `<dir>/<stem>.svg`, each
 /// written to a temporary name first and renamed, and returns the two paths.
 pub fn write(
@@ -172,6 +209,17 @@ pub fn write(
     stem: &str,
     panels: &[Panel],
     cols: usize,
+) -> Result<Vec<PathBuf>, super::IoError> {
+    write_styled(dir, stem, panels, cols, Style::default())
+}
+
+/// [`write`] with a [`Style`] (log x axis, markers).
+pub fn write_styled(
+    dir: &Path,
+    stem: &str,
+    panels: &[Panel],
+    cols: usize,
+    style: Style,
 ) -> Result<Vec<PathBuf>, super::IoError> {
     register_font();
     let rows = panels.len().div_ceil(cols.max(1)).max(1) as u32;
@@ -186,7 +234,7 @@ pub fn write(
     let tmp = dir.join(format!(".{stem}.tmp.png"));
     {
         let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        if let Err(why) = draw(&root, panels, cols) {
+        if let Err(why) = draw(&root, panels, cols, style) {
             let _ = std::fs::remove_file(&tmp);
             return Err(fail(&png, why));
         }
@@ -196,7 +244,7 @@ pub fn write(
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw(&root, panels, cols).map_err(|why| fail(&svg, why))?;
+        draw(&root, panels, cols, style).map_err(|why| fail(&svg, why))?;
     }
     super::write_atomic(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
