@@ -319,7 +319,12 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 BenchWhat::Ibm => Err(AppError::BadInput("`bench ibm` is not there yet: `bench step --preset P` splits a step by stage, the immersed-boundary stages included".into())),
             }
         }
-        Some(Cmd::Study { name, quick, out, yes }) => {
+        Some(Cmd::Study {
+            name,
+            quick,
+            out,
+            yes,
+        }) => {
             let out = out.unwrap_or_else(|| {
                 PathBuf::from("output").join(format!(
                     "study-{name}{}-{}",

@@ -114,12 +114,26 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
     // A log axis is drawn as a linear axis of log10 x with 10^v tick labels.
-    let fx = |x: f64| if style.log_x { if x > 0.0 { x.log10() } else { f64::NAN } } else { x };
+    let fx = |x: f64| {
+        if style.log_x {
+            if x > 0.0 {
+                x.log10()
+            } else {
+                f64::NAN
+            }
+        } else {
+            x
+        }
+    };
     root.fill(&WHITE).map_err(e)?;
     let rows = panels.len().div_ceil(cols.max(1));
     let areas = root.split_evenly((rows.max(1), cols.max(1)));
     for (area, p) in areas.iter().zip(panels) {
-        let (x0, x1) = range(p.lines.iter().flat_map(|l| l.points.iter().map(|q| fx(q.0))));
+        let (x0, x1) = range(
+            p.lines
+                .iter()
+                .flat_map(|l| l.points.iter().map(|q| fx(q.0))),
+        );
         let (y0, y1) = range(p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.1)));
         let mut chart = ChartBuilder::on(area)
             .caption(&p.title, (FAMILY, 18))

@@ -168,7 +168,10 @@ impl PaperSweep {
                     extra: vec![
                         sv("cells.hematocrit", format!("{ht}")),
                         sv("cells.kappa_s", format!("{ks}")),
-                        sv("cells.kappa_b", format!("{}", 2.5e-3 * ks * radius * radius)),
+                        sv(
+                            "cells.kappa_b",
+                            format!("{}", 2.5e-3 * ks * radius * radius),
+                        ),
                     ],
                     strain: 8.0,
                     warmup: 3.0,
@@ -322,12 +325,18 @@ pub struct Row {
     pub steps: u64,
     /// Effective Ca* = σ_xz r/κ_S (the single cell: its bare Ca, the paper's dilute limit).
     pub ca_eff: Option<f64>,
-    /// η/η0 from the central region.
+    /// η/η0 from the central region: σ_xz/(η0 γ̇_c), the paper's definition.
     pub eta_rel: Option<f64>,
-    /// ω̄/γ̇.
+    /// The box's apparent viscosity σ_xz/(η0 · 2U/L_z) = Ca*/Ca.
+    pub eta_wall: Option<f64>,
+    /// Central shear rate over the nominal 2U/L_z (1 for a linear profile, as in the paper).
+    pub shear_ratio: Option<f64>,
+    /// ω̄/γ̇_c: the tumbling rate over the shear rate the central cells feel.
     pub omega_over_shear: Option<f64>,
-    /// ω*/γ̇.
+    /// ω*/γ̇_c.
     pub omega_star_over_shear: Option<f64>,
+    /// ω̄ over the nominal shear rate (the run's own `omega_over_shear`).
+    pub omega_over_nominal: Option<f64>,
     /// Q_>.
     pub order_q: Option<f64>,
     /// θ̄ (degrees).
@@ -413,13 +422,31 @@ pub fn paper(quick: bool, yes: bool, out: &Path) -> Result<Vec<Row>, AppError> {
             r.steps,
             dir.display()
         );
-        // A study continues where it stopped: a finished run folder is read, not run again.
-        let done = std::fs::read_to_string(dir.join("summary.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .filter(|s| s["stop_reason"] == "completed");
+        // A study continues where it stopped: a finished run folder is read, not run again (a
+        // health stop too: the same preset and seed stop again at the same step).
+        let read = || {
+            std::fs::read_to_string(dir.join("summary.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        };
+        let status_of = |sm: &serde_json::Value| {
+            if sm["stop_reason"] == "completed" {
+                "completed".to_string()
+            } else {
+                format!(
+                    "health stop at strain {:.2} of {}",
+                    get_f(sm, "strain").unwrap_or(0.0),
+                    s.strain
+                )
+            }
+        };
+        let done =
+            read().filter(|sm| sm["stop_reason"] == "completed" || sm["stop_reason"] == "unstable");
         let (summary, status) = match done {
-            Some(s) => (s, "completed".to_string()),
+            Some(s) => {
+                let st = status_of(&s);
+                (s, st)
+            }
             None => {
                 let req = RunRequest {
                     preset: s.preset.clone(),
@@ -434,16 +461,28 @@ pub fn paper(quick: bool, yes: bool, out: &Path) -> Result<Vec<Row>, AppError> {
                         serde_json::Value::Object(outcome.summary()),
                         "completed".to_string(),
                     ),
-                    // A health stop loses one point, not the study.
+                    // A health stop loses the rest of one run, not the study: its averages
+                    // up to the stop are kept and marked.
                     Err(AppError::Unstable(why)) => {
                         eprintln!("study paper: {} Ca = {} stopped: {why}", s.label, r.ca);
-                        (serde_json::Value::Null, format!("unstable: {why}"))
+                        let sm = read().unwrap_or(serde_json::Value::Null);
+                        let st = status_of(&sm);
+                        (sm, st)
                     }
                     Err(e) => return Err(e),
                 }
             }
         };
         let single = s.ht.is_none();
+        // The single cell has no profiles: its box's shear is the nominal one.
+        let shear_ratio = if single {
+            Some(1.0)
+        } else {
+            get_f(&summary, "shear_rate_central")
+                .zip(get_f(&summary, "shear_rate"))
+                .map(|(c, n)| c / n)
+        };
+        let per_central = |k: &str| get_f(&summary, k).zip(shear_ratio).map(|(v, q)| v / q);
         let row = Row {
             series: s.label.clone(),
             ht: s.ht.unwrap_or(f64::NAN),
@@ -459,8 +498,15 @@ pub fn paper(quick: bool, yes: bool, out: &Path) -> Result<Vec<Row>, AppError> {
                 get_f(&summary, "ca_eff")
             },
             eta_rel: get_f(&summary, "eta_rel"),
-            omega_over_shear: get_f(&summary, "omega_over_shear"),
-            omega_star_over_shear: get_f(&summary, "omega_star_over_shear"),
+            eta_wall: if single {
+                None
+            } else {
+                get_f(&summary, "ca_eff").map(|c| c / r.ca)
+            },
+            shear_ratio,
+            omega_over_shear: per_central("omega_over_shear"),
+            omega_star_over_shear: per_central("omega_star_over_shear"),
+            omega_over_nominal: get_f(&summary, "omega_over_shear"),
             order_q: get_f(&summary, "order_q"),
             theta_mean_deg: get_f(&summary, "theta_mean_deg"),
             taylor_d_mode: get_f(&summary, "taylor_d_mode"),
@@ -489,12 +535,12 @@ fn opt(v: Option<f64>, d: usize) -> String {
 }
 
 fn write_csv(out: &Path, rows: &[Row]) -> Result<(), AppError> {
-    let mut csv = String::from("series,ht,ht_measured,rigid,seed,ca,tau,steps,ca_eff,eta_rel,omega_over_shear,omega_star_over_shear,order_q,theta_mean_deg,taylor_d_mode,a_over_b_mode,flip_ratio,stress_drift,wall_seconds,status\n");
+    let mut csv = String::from("series,ht,ht_measured,rigid,seed,ca,tau,steps,ca_eff,eta_rel,eta_wall,shear_ratio,omega_over_shear,omega_star_over_shear,omega_over_nominal,order_q,theta_mean_deg,taylor_d_mode,a_over_b_mode,flip_ratio,stress_drift,wall_seconds,status\n");
     let o = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
     for r in rows {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.series,
             if r.ht.is_finite() {
                 format!("{}", r.ht)
@@ -509,8 +555,11 @@ fn write_csv(out: &Path, rows: &[Row]) -> Result<(), AppError> {
             r.steps,
             o(r.ca_eff),
             o(r.eta_rel),
+            o(r.eta_wall),
+            o(r.shear_ratio),
             o(r.omega_over_shear),
             o(r.omega_star_over_shear),
+            o(r.omega_over_nominal),
             o(r.order_q),
             o(r.theta_mean_deg),
             o(r.taylor_d_mode),
@@ -554,8 +603,11 @@ fn averaged(rows: &[Row], label: &str) -> Vec<Row> {
                 steps: g.iter().map(|r| r.steps).sum(),
                 ca_eff: m(&|r| r.ca_eff),
                 eta_rel: m(&|r| r.eta_rel),
+                eta_wall: m(&|r| r.eta_wall),
+                shear_ratio: m(&|r| r.shear_ratio),
                 omega_over_shear: m(&|r| r.omega_over_shear),
                 omega_star_over_shear: m(&|r| r.omega_star_over_shear),
+                omega_over_nominal: m(&|r| r.omega_over_nominal),
                 order_q: m(&|r| r.order_q),
                 theta_mean_deg: m(&|r| r.theta_mean_deg),
                 taylor_d_mode: m(&|r| r.taylor_d_mode),
@@ -577,7 +629,7 @@ fn averaged(rows: &[Row], label: &str) -> Vec<Row> {
 /// `paper.md`: the table of runs and the comparison with the paper's numbers.
 fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
     let mut md = format!(
-        "# The paper's Figs. 2, 4, 8, 9 ({})\n\nCells r = {}, Re = γ̇r²/ν = {} in every run (τ from Ca), Ca varied through the shear rate at fixed moduli (soft κ_S = 0.02, rigid 0.06, reduced bending 2.5e-3). Averages over the central region L_z/4 < z < 3L_z/4 after the warm-up, over seeds. The single cell's Ca* is its bare Ca (the paper's dilute limit). Stress drift: change of the mean wall stress from the third to the last quarter of the averaged strain.\n\n| series | Ca | τ | Ht | Ca* | η/η0 | paper η/η0 | ω̄/γ̇ | ω*/γ̇ | Q_> | θ̄ (°) | D_a^max | a/b−1 | paper a/b−1 | flips ô/î | stress drift | steps | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "# The paper's Figs. 2, 4, 8, 9 ({})\n\nCells r = {}, Re = γ̇r²/ν = {} in every run (τ from Ca), Ca varied through the shear rate at fixed moduli (soft κ_S = 0.02, rigid 0.06, reduced bending 2.5e-3). Averages over the central region L_z/4 < z < 3L_z/4 after the warm-up, over seeds. The single cell's Ca* is its bare Ca (the paper's dilute limit). γ̇_c/γ̇: the central region's shear rate over the nominal 2U/L_z; η/η0 = σ_xz/(η0 γ̇_c) (the paper's definition), η_wall = σ_xz/(η0 · 2U/L_z) = Ca*/Ca; ω̄ and ω* are over γ̇_c (the rate the central cells feel; the paper's profile is linear so its two rates agree). Stress drift: change of the mean wall stress from the third to the last quarter of the averaged strain.\n\n| series | Ca | τ | Ht | Ca* | γ̇_c/γ̇ | η/η0 | η_wall/η0 | paper η/η0 | ω̄/γ̇_c | ω*/γ̇_c | Q_> | θ̄ (°) | D_a^max | a/b−1 | paper a/b−1 | flips ô/î | stress drift | steps | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         if sweep.quick { "quick" } else { "full" },
         sweep.radius,
         sweep.re
@@ -589,13 +641,15 @@ fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
             let paper_ab = r.ca_eff.map(|c| 0.89 * c.powf(0.9));
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |{}",
+                "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |{}",
                 s.label,
                 r.ca,
                 r.tau,
                 opt(r.ht_measured, 3),
                 opt(r.ca_eff, 3),
+                opt(r.shear_ratio, 2),
                 opt(r.eta_rel, 2),
+                opt(r.eta_wall, 2),
                 opt(paper_eta, 2),
                 opt(r.omega_over_shear, 3),
                 opt(r.omega_star_over_shear, 3),
@@ -615,33 +669,43 @@ fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
     }
     md.push_str("\n## Beside the paper\n\n");
     // Fig. 2: viscosity.
-    md.push_str("**Fig. 2, viscosity against Ca.** The paper's fits read as a stress law Ca* = a + b Ca^c (η/η0 = a/Ca + b Ca^(c−1), PHYSICS §7). Ours: a power law η/η0 = B Ca^(C−1) (a = 0) fitted per series.\n\n| series | fitted B | fitted C | paper (a, b, c) | η/η0 ours / paper (mean over Ca) |\n|---|---|---|---|---|\n");
+    md.push_str("**Fig. 2, viscosity against Ca.** The paper's fits read as a stress law Ca* = a + b Ca^c (η/η0 = a/Ca + b Ca^(c−1), PHYSICS §7). Ours: a power law η/η0 = B Ca^(C−1) (a = 0) fitted per series, to the central η/η0 and to η_wall.\n\n| series | B, C (central η) | B, C (η_wall) | paper (a, b, c) | central η / paper (mean over Ca) | η_wall / paper |\n|---|---|---|---|---|---|\n");
     for s in sweep.series.iter().filter(|s| s.ht.is_some()) {
-        let pts: Vec<(f64, f64)> = all
-            .iter()
-            .filter(|(t, _)| t.label == s.label)
-            .filter_map(|(_, r)| Some((r.ca, r.eta_rel?)))
-            .collect();
-        let fit = power_fit(&pts);
         let ht = s.ht.unwrap_or(0.0);
+        let pts = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<(f64, f64)> {
+            all.iter()
+                .filter(|(t, _)| t.label == s.label)
+                .filter_map(|(_, r)| Some((r.ca, f(r)?)))
+                .collect()
+        };
+        let fit = |p: &[(f64, f64)]| {
+            power_fit(p)
+                .map(|f| format!("{:.2}, {:.2}", f.0, f.1 + 1.0))
+                .unwrap_or_else(|| "–".into())
+        };
+        let ratio = |p: &[(f64, f64)]| {
+            let v: Vec<f64> = p
+                .iter()
+                .filter_map(|(c, e)| Some(e / paper_eta_rel(ht, *c)?))
+                .collect();
+            opt(
+                (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64),
+                2,
+            )
+        };
+        let (central, wall) = (pts(&|r| r.eta_rel), pts(&|r| r.eta_wall));
         let paper = VISCOSITY_FITS.iter().find(|f| (f.0 - ht).abs() < 0.02);
-        let ratios: Vec<f64> = pts
-            .iter()
-            .filter_map(|(c, e)| Some(e / paper_eta_rel(ht, *c)?))
-            .collect();
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} |",
             s.label,
-            opt(fit.map(|f| f.0), 2),
-            opt(fit.map(|f| f.1 + 1.0), 2),
+            fit(&central),
+            fit(&wall),
             paper
                 .map(|f| format!("({}, {}, {})", f.1, f.2, f.3))
                 .unwrap_or_else(|| "–".into()),
-            opt(
-                (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64),
-                2
-            )
+            ratio(&central),
+            ratio(&wall)
         );
     }
     // Fig. 4: the crossover.
@@ -660,12 +724,11 @@ fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
             .iter()
             .filter_map(|r| Some((r.ca_eff?, r.omega_over_shear?)))
             .collect();
-        let above: Vec<(f64, f64)> = om
+        let above: Vec<(f64, f64)> = om.iter().copied().filter(|p| p.0 >= CA_STAR_CR).collect();
+        let ws: Vec<f64> = mine
             .iter()
-            .copied()
-            .filter(|p| p.0 >= CA_STAR_CR)
+            .filter_map(|r| r.omega_star_over_shear)
             .collect();
-        let ws: Vec<f64> = mine.iter().filter_map(|r| r.omega_star_over_shear).collect();
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} |",
@@ -815,13 +878,27 @@ fn plots(out: &Path, sweep: &PaperSweep, rows: &[Row]) -> Result<(), AppError> {
                 .collect(),
         ));
     }
-    let fig2 = [Panel {
-        title: "Fig. 2: relative viscosity".into(),
-        x_label: "Ca (bare)".into(),
-        y_label: "eta / eta0".into(),
-        lines,
-    }];
-    crate::io::plot::write_styled(out, "fig2", &fig2, 1, style)?;
+    let paper_lines: Vec<Line> = lines[susp.len()..].to_vec();
+    let mut wall: Vec<Line> = susp
+        .iter()
+        .map(|s| series_line(&all, s, &|r| Some(r.ca), &|r| r.eta_wall))
+        .collect();
+    wall.extend(paper_lines);
+    let fig2 = [
+        Panel {
+            title: "Fig. 2: relative viscosity (central region)".into(),
+            x_label: "Ca (bare)".into(),
+            y_label: "eta / eta0 = sigma / (eta0 shear_c)".into(),
+            lines,
+        },
+        Panel {
+            title: "apparent viscosity of the box".into(),
+            x_label: "Ca (bare)".into(),
+            y_label: "sigma / (eta0 2U/Lz)".into(),
+            lines: wall,
+        },
+    ];
+    crate::io::plot::write_styled(out, "fig2", &fig2, 2, style)?;
     // Fig. 4.
     let (s0, s1) = range(&ca_eff);
     let rate = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<Line> {
@@ -857,13 +934,13 @@ fn plots(out: &Path, sweep: &PaperSweep, rows: &[Row]) -> Result<(), AppError> {
         Panel {
             title: "Fig. 4a: membrane angular velocity".into(),
             x_label: "Ca*".into(),
-            y_label: "omega* / shear rate".into(),
+            y_label: "omega* / central shear rate".into(),
             lines: with_cr(rate(&|r| r.omega_star_over_shear)),
         },
         Panel {
             title: "Fig. 4b: tumbling frequency".into(),
             x_label: "Ca*".into(),
-            y_label: "omega / shear rate".into(),
+            y_label: "omega / central shear rate".into(),
             lines: with_cr(b),
         },
     ];
@@ -915,7 +992,9 @@ const PAPER_WALL_CELLS: usize = 32;
 /// the `suspension` preset measured now (fluid stage ∝ nodes, the rest ∝ vertices).
 fn cost_estimate(sweep: &PaperSweep, runs: &[RunSpec]) -> Result<String, AppError> {
     let threads = rayon::current_num_threads();
-    eprintln!("study paper: timing `bench step --preset suspension` (100 steps) for the cost basis…");
+    eprintln!(
+        "study paper: timing `bench step --preset suspension` (100 steps) for the cost basis…"
+    );
     let b = crate::bench::step("suspension", &[], 100, threads).map_err(AppError::BadInput)?;
     let st = &b.stages;
     let rest = st.membrane + st.spread + st.interpolate + st.advect;
