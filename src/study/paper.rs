@@ -868,6 +868,7 @@ fn plots(out: &Path, sweep: &PaperSweep, rows: &[Row]) -> Result<(), AppError> {
         .map(|s| series_line(&all, s, &|r| Some(r.ca), &|r| r.eta_rel))
         .collect();
     let mut hts: Vec<f64> = susp.iter().filter_map(|s| s.ht).collect();
+    hts.sort_by(f64::total_cmp);
     hts.dedup();
     for h in hts {
         lines.push(dashed(
