@@ -79,6 +79,9 @@ enum Cmd {
         preset: String,
         #[command(flatten)]
         common: Common,
+        /// Print one JSON object (derived numbers, verdicts, cost estimate)
+        #[arg(long)]
+        json: bool,
     },
     /// Performance figures
     Bench {
@@ -234,13 +237,24 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 resume,
             })
         }
-        Some(Cmd::Check { preset, common }) => {
+        Some(Cmd::Check { preset, common, json }) => {
             let plan = Plan::load(&preset, &overrides(&common)?)?;
             let check = Check::of(&plan);
-            print!("{}", check.report(&plan));
+            let estimate = rheoscope::check::Estimate::calibrate(&plan);
             let fails = check.failures();
+            if json {
+                let v = serde_json::json!({ "check": check, "estimate": estimate, "ok": fails.is_empty() });
+                println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
+            } else {
+                print!("{}", check.report(&plan));
+                if let Some(e) = &estimate {
+                    print!("{}", e.report(&plan));
+                }
+            }
             if fails.is_empty() {
-                println!("verdict: ok");
+                if !json {
+                    println!("verdict: ok");
+                }
                 Ok(())
             } else {
                 Err(AppError::Refused(format!("refused: {}", fails.join("\n"))))

@@ -154,3 +154,56 @@ fn couette_run_writes_summary_and_timeseries() {
     assert!(csv.lines().count() > 10);
     let _ = fs::remove_dir_all(&dir);
 }
+
+/// `check` times a short calibration and prints the cost: the lines are there and the numbers
+/// finite and positive (their size depends on the machine, so nothing more is asserted here;
+/// the README compares them with real runs). The memory counts every big array.
+#[test]
+fn check_estimates_time_and_memory() {
+    let out = rheoscope().args(["check", "single-cell"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for line in ["  ms per step ", "  run ", "  memory "] {
+        assert!(text.contains(line), "no `{line}` line in\n{text}");
+    }
+    let out = rheoscope()
+        .args(["check", "suspension", "--json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("check --json is JSON");
+    assert_eq!(v["ok"], true);
+    let e = &v["estimate"];
+    for k in [
+        "ms_per_step",
+        "run_seconds",
+        "membrane_ms",
+        "contact_ms",
+        "spread_ms",
+        "fluid_ms",
+        "interpolate_ms",
+        "placement_seconds",
+    ] {
+        let x = e[k].as_f64().unwrap_or(f64::NAN);
+        assert!(x.is_finite() && x > 0.0, "estimate.{k} = {x}");
+    }
+    let parts = |name: &str| -> f64 {
+        v["check"]["memory"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p[0] == name)
+            .map(|p| p[1].as_f64().unwrap())
+            .sum()
+    };
+    // 24³ nodes: 19 f64 populations (with a ghost plane beyond each wall) and 3 f64 forces.
+    assert_eq!(parts("populations"), 19.0 * 8.0 * (24.0 * 24.0 * 26.0));
+    assert_eq!(parts("force field"), 3.0 * 8.0 * 24.0 * 24.0 * 24.0);
+    assert!(parts("cells") > 0.0 && parts("cell list") > 0.0);
+    let total = v["check"]["memory_bytes"].as_f64().unwrap();
+    let sum: f64 = ["populations", "force field", "cells", "cell list"]
+        .iter()
+        .map(|k| parts(k))
+        .sum();
+    assert!((total - sum).abs() < 1e-6 * total, "{total} vs {sum}");
+}

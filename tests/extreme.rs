@@ -13,6 +13,8 @@ enum Expect {
     Stable,
     /// Exit 3; stderr names this limit.
     Refused(&'static str),
+    /// Exit 3, the cells cannot be fitted: stderr names this limit and contains this text.
+    NotFitted(&'static str, &'static str),
     /// Exit 4; stderr names this health check.
     Unstable(&'static str),
 }
@@ -40,7 +42,22 @@ fn no_nan(dir: &Path) {
     );
 }
 
-/// Runs `single-cell` with `sets` for `steps` steps and asserts the outcome.
+/// `rheoscope check single-cell` with `sets`: its exit code and stderr.
+fn check(sets: &[&str]) -> (Option<i32>, String) {
+    let mut cmd = Command::cargo_bin("rheoscope").expect("binary built");
+    cmd.args(["check", "single-cell"]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let out = cmd.output().expect("runs");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Runs `single-cell` with `sets` for `steps` steps and asserts the outcome (for a refusal,
+/// `check` must refuse alike).
 fn case(name: &str, sets: &[&str], steps: u64, expect: Expect) {
     let dir = out_dir(name);
     let mut cmd = Command::cargo_bin("rheoscope").expect("binary built");
@@ -78,6 +95,24 @@ fn case(name: &str, sets: &[&str], steps: u64, expect: Expect) {
                     && stderr.contains("outside the stable range"),
                 "{name}: the refusal does not name `{limit}`:\n{stderr}"
             );
+            assert!(
+                !dir.join("summary.json").exists(),
+                "{name}: refused but ran"
+            );
+            let (c, e) = check(sets);
+            assert_eq!(c, Some(3), "{name}: check did not refuse\n{e}");
+        }
+        Expect::NotFitted(limit, text) => {
+            assert_eq!(code, Some(3), "{name}: expected a refusal\n{stderr}");
+            for s in [stderr.clone(), check(sets).1] {
+                assert!(
+                    s.contains(&format!("{limit} = "))
+                        && s.contains("outside the fitting range")
+                        && s.contains(text),
+                    "{name}: the refusal does not name `{limit}` with `{text}`:\n{s}"
+                );
+            }
+            assert_eq!(check(sets).0, Some(3), "{name}: check did not refuse");
             assert!(
                 !dir.join("summary.json").exists(),
                 "{name}: refused but ran"
@@ -198,11 +233,34 @@ fn cell_touching_a_wall_runs() {
 }
 
 #[test]
-fn box_too_thin_for_the_cell_stops() {
+fn box_too_thin_for_the_cell_is_refused() {
+    // The preset's cell (r = 4, tilted 45°) spans about 7.6 in z: L_z = 5 cannot hold it
+    // (it used to start with vertices beyond the walls and stop on a health check).
     case(
         "thin",
         &["box.size=[24,16,5]", U],
         1000,
-        Expect::Unstable("triangle"),
+        Expect::NotFitted("box_thickness", "raise box.size[2] to at least"),
+    );
+}
+
+#[test]
+fn box_narrower_than_the_cell_runs_with_a_warning() {
+    // r = 4, diameter 8, in L_x = 7: one cell has no contact with its own periodic image and
+    // runs stably (measured down to L_x = 6); `check` warns instead of refusing. A suspension
+    // in such a box is refused (tests/fixtures/unstable/narrow_suspension.toml).
+    case("narrow", &["box.size=[7,16,24]", U], 1000, Expect::Stable);
+    let (c, e) = check(&["box.size=[7,16,24]", U]);
+    assert_eq!(c, Some(0), "{e}");
+}
+
+#[test]
+fn hematocrit_70_percent_is_refused() {
+    // 64 cells of r = 4 in 24 x 16 x 24: beyond what the packer can fit (67 %).
+    case(
+        "ht70",
+        &["cells.hematocrit=0.7", U],
+        1000,
+        Expect::NotFitted("hematocrit", "at most 67 %"),
     );
 }
