@@ -677,7 +677,7 @@ impl Check {
                 format!(
                     "{} = {} is outside the {} range ({}); {}",
                     v.name,
-                    v.value,
+                    sig(v.value),
                     if v.fit { "fitting" } else { "stable" },
                     v.limit,
                     v.way_out
@@ -717,7 +717,7 @@ impl Check {
                 let mark = if v.ok { "ok  " } else { "FAIL" };
                 let _ = writeln!(
                     s,
-                    "  {mark} {:<14} {} (limit {})",
+                    "  {mark} {:<16} {} (limit {})",
                     v.name,
                     sig(v.value),
                     v.limit
@@ -850,7 +850,7 @@ impl Estimate {
                 for p in &mesh.positions {
                     x.push([
                         (centre[0] + p[0] + j as f64 * 2.0 * g.bound).rem_euclid(cal[0] as f64),
-                        centre[1] + p[1],
+                        (centre[1] + p[1]).rem_euclid(cal[1] as f64),
                         (centre[2] + p[2]).clamp(0.5, lz - 0.5),
                     ]);
                 }

@@ -1,7 +1,7 @@
 //! Extreme parameters: each case ends in exactly one of three ways — ran stably with a sensible
 //! result (exit 0), refused by `check` naming the limit (exit 3), or stopped by a health check
 //! with the reason (exit 4) — never a panic, never NaN in an output file. Small boxes and at
-//! most 1000 steps each, so the file stays fast.
+//! most 1000 steps each (one 1500), so the file stays fast.
 
 use std::path::{Path, PathBuf};
 
@@ -241,6 +241,19 @@ fn box_too_thin_for_the_cell_is_refused() {
         &["box.size=[24,16,5]", U],
         1000,
         Expect::NotFitted("box_thickness", "raise box.size[2] to at least"),
+    );
+}
+
+#[test]
+fn flat_cell_in_a_box_barely_thicker_stops() {
+    // Flat (2.6 high) between walls 5 apart fits and passes `check`, but folds under shear
+    // (measured: health stop at step 1350; L_z = 3 and 4 ran 3000 steps stable, so this is no
+    // clean limit `check` could refuse by).
+    case(
+        "flat5",
+        &["box.size=[24,16,5]", "cells.orientation=[0,0,0]", U],
+        1500,
+        Expect::Unstable("triangle"),
     );
 }
 
