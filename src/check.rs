@@ -820,6 +820,8 @@ impl Estimate {
         // (overlap does not matter for the cost), kept inside the walls; for a suspension also a
         // column of k flat cells, one diameter plus the range apart in the periodic x and y and
         // stacked in z at the spacing that gives the box's cell number density, for contact.
+        /// Contact forces, positions and cell list of the column.
+        type Column = (Vec<[f64; 3]>, Vec<[f64; 3]>, CellList);
         struct Part {
             g: CellGeometry,
             model: crate::membrane::CellModel,
@@ -832,7 +834,7 @@ impl Estimate {
             touched: Vec<usize>,
             uv: Vec<[f64; 3]>,
             xa: Vec<[f64; 3]>,
-            column: Option<(Vec<[f64; 3]>, Vec<[f64; 3]>, CellList)>,
+            column: Option<Column>,
             scale: f64,
         }
         let mut part = plan.cells.as_ref().map(|c| {
@@ -902,7 +904,7 @@ impl Estimate {
         let loop_start = Instant::now();
         // One warm-up pass, then pairs of steps (even and odd steps of the in-place pattern
         // differ) for about 0.6 s, at least 4 steps.
-        while n < 5 || n % 2 == 0 || loop_start.elapsed().as_secs_f64() < 0.6 && n < 4001 {
+        while n < 5 || n.is_multiple_of(2) || loop_start.elapsed().as_secs_f64() < 0.6 && n < 4001 {
             if n == 1 {
                 t = [0.0; 5];
             }

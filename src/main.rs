@@ -237,7 +237,11 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 resume,
             })
         }
-        Some(Cmd::Check { preset, common, json }) => {
+        Some(Cmd::Check {
+            preset,
+            common,
+            json,
+        }) => {
             let plan = Plan::load(&preset, &overrides(&common)?)?;
             let check = Check::of(&plan);
             let estimate = rheoscope::check::Estimate::calibrate(&plan);
