@@ -767,7 +767,7 @@ pub struct Estimate {
     pub ms_per_step_range: [f64; 2],
     /// Membrane, wall-repulsion and wall-anchor forces, ms per step.
     pub membrane_ms: f64,
-    /// Cell–cell contact (cell list), ms per step.
+    /// Cell–cell contact (cell list), ms per step (a suspension; near zero otherwise).
     pub contact_ms: f64,
     /// Spreading forces to the lattice (clearing the last spread included), ms per step.
     pub spread_ms: f64,
@@ -1026,7 +1026,7 @@ impl Estimate {
             self.threads, self.calibration_seconds
         );
         let mut stages = format!("membrane {:.3}", self.membrane_ms);
-        if self.contact_ms > 0.0 {
+        if self.placement_steps.is_some() {
             let _ = write!(stages, ", contact {:.3}", self.contact_ms);
         }
         if plan.cells.is_some() {
