@@ -327,8 +327,11 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             match name.as_str() {
                 "single-cell" => rheoscope::study::single_cell(quick, &out).map(|_| ()),
                 "stability" => rheoscope::study::stability::stability(quick, &out).map(|_| ()),
+                "error-vs-time" => {
+                    rheoscope::study::error_vs_time::error_vs_time(quick, &out).map(|_| ())
+                }
                 _ => Err(AppError::BadInput(format!(
-                    "no study `{name}`; available: single-cell, stability"
+                    "no study `{name}`; available: single-cell, stability, error-vs-time"
                 ))),
             }
         }

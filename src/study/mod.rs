@@ -1,6 +1,7 @@
 //! Multi-run studies: validation ladders and sweeps, each a sequence of ordinary headless runs
 //! (one run folder each) followed by a table, a CSV and a plot.
 
+pub mod error_vs_time;
 pub mod stability;
 
 use std::fmt::Write as _;
