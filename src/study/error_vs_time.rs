@@ -139,67 +139,64 @@ fn rbc_mesh(r: f64) -> usize {
     r.round() as usize
 }
 
-fn variants(base: Setting, meshes: &[usize], f32: bool) -> Vec<Setting> {
-    let mut v = vec![
-        Setting {
-            kernel: 3,
+/// Variants of one base setting: the kernels φ3 and φ4, other mesh frequencies, f32 storage.
+fn variants(base: &Setting, meshes: &[usize]) -> Vec<Setting> {
+    let mut v: Vec<Setting> = [3, 4]
+        .iter()
+        .map(|&k| Setting {
+            kernel: k,
             ..base.clone()
-        },
-        Setting {
-            kernel: 4,
-            ..base.clone()
-        },
-        Setting {
-            trt: true,
-            ..base.clone()
-        },
-    ];
+        })
+        .collect();
     for &n in meshes {
         v.push(Setting {
             mesh: n,
             ..base.clone()
         });
     }
-    if f32 {
-        v.push(Setting { f32: true, ..base });
-    }
+    v.push(Setting {
+        f32: true,
+        ..base.clone()
+    });
     v
 }
 
+/// A radius ladder, BGK then TRT at each radius.
+fn both_collisions(radii: &[f64], mesh: fn(f64) -> usize) -> Vec<Setting> {
+    radii
+        .iter()
+        .flat_map(|&r| {
+            let s = Setting::new(r, mesh(r));
+            [s.clone(), Setting { trt: true, ..s }]
+        })
+        .collect()
+}
+
 impl Ladders {
-    /// The quick ladders (about a quarter of an hour here) or the full ones (hours: the RBC at
-    /// r = 12 alone is about 2·10¹⁰ lattice updates).
+    /// The quick ladders (minutes here) or the full ones (hours: the RBC at r = 12 alone is
+    /// about 2·10¹⁰ lattice updates). Quick: the shear wave to L_z = 64, the capsule to r = 9,
+    /// the RBC at r = 4.5, 6, 9 against r = 9 over 14 strain units; full: L_z = 128, r = 12 and
+    /// 30 strain units, the RBC variants at r = 6.
     pub fn new(quick: bool) -> Ladders {
-        let sw_nz: &[f64] = if quick {
+        let sw: &[f64] = if quick {
             &[8.0, 16.0, 32.0, 64.0]
         } else {
             &[8.0, 16.0, 32.0, 64.0, 128.0]
         };
-        let mut shear_wave: Vec<Setting> = sw_nz.iter().map(|&n| Setting::new(n, 0)).collect();
-        let mid = Setting::new(16.0, 0);
+        let mut shear_wave = both_collisions(sw, |_| 0);
         shear_wave.push(Setting {
-            trt: true,
-            ..mid.clone()
+            f32: true,
+            ..Setting::new(16.0, 0)
         });
-        shear_wave.push(Setting { f32: true, ..mid });
-        shear_wave.push(Setting {
-            trt: true,
-            ..Setting::new(32.0, 0)
-        });
-
-        let cap_r: &[f64] = if quick {
+        let cap: &[f64] = if quick {
             &[4.5, 6.0, 9.0]
         } else {
             &[4.5, 6.0, 9.0, 12.0]
         };
-        let mut capsule: Vec<Setting> = cap_r
-            .iter()
-            .map(|&r| Setting::new(r, sphere_mesh(r)))
-            .collect();
-        capsule.extend(variants(Setting::new(6.0, sphere_mesh(6.0)), &[5, 9], true));
-
+        let mut capsule = both_collisions(cap, sphere_mesh);
+        capsule.extend(variants(&Setting::new(6.0, sphere_mesh(6.0)), &[5, 9]));
         let rbc_r: &[f64] = if quick {
-            &[4.5, 6.0, 7.5]
+            &[4.5, 6.0, 9.0]
         } else {
             &[4.5, 6.0, 9.0, 12.0]
         };
@@ -215,7 +212,12 @@ impl Ladders {
             });
             rbc.push(Setting { trt: true, ..b });
         } else {
-            rbc.extend(variants(Setting::new(6.0, rbc_mesh(6.0)), &[4, 8], true));
+            let b = Setting::new(6.0, rbc_mesh(6.0));
+            rbc.push(Setting {
+                trt: true,
+                ..b.clone()
+            });
+            rbc.extend(variants(&b, &[4, 8]));
         }
         Ladders {
             quick,
@@ -223,7 +225,7 @@ impl Ladders {
             capsule,
             rbc,
             capsule_strain: 2.0,
-            rbc_strain: if quick { (10.0, 2.0) } else { (30.0, 5.0) },
+            rbc_strain: if quick { (14.0, 2.0) } else { (30.0, 5.0) },
         }
     }
 }
@@ -249,10 +251,25 @@ fn fluid_params(tau: f64, s: &Setting) -> FluidParams {
 pub const SHEAR_WAVE_TAU: f64 = 0.8;
 
 /// (a) One shear-wave rung in a 16×4×L_z box: the fitted ν, the wall seconds of the stepping and
-/// the lattice updates. The amplitude is the projection of the layer-mean profile on
+/// the lattice updates. The rung is repeated until half a second has passed (at most 20 times)
+/// and the fastest repetition counts: a single run of a few milliseconds on a loaded machine
+/// measures the scheduler, not the setting. The amplitude is the projection of the layer-mean profile on
 /// sin(πz/L_z), fitted between ν k² t = 0.2 and 1.0 (the same dimensionless times at every L_z,
 /// so the higher modes excited by nothing but round-off play no part).
 pub fn shear_wave(s: &Setting) -> (f64, f64, f64) {
+    let (mut best, mut total, mut reps) = (f64::INFINITY, 0.0, 0);
+    let (mut nu_fit, mut updates) = (f64::NAN, 0.0);
+    while total < 0.5 && reps < 20 {
+        let (n, w, u) = shear_wave_once(s);
+        (nu_fit, updates) = (n, u);
+        best = best.min(w);
+        total += w;
+        reps += 1;
+    }
+    (nu_fit, best, updates)
+}
+
+fn shear_wave_once(s: &Setting) -> (f64, f64, f64) {
     let nz = s.radius.round().max(2.0) as usize;
     let (nx, ny) = (16, 4);
     let params = fluid_params(SHEAR_WAVE_TAU, s);
@@ -618,7 +635,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
         lad.capsule_strain,
         capsule_theory(CAPSULE_CA),
         lad.rbc.iter().map(|s| s.radius).fold(0.0, f64::max),
-        if lad.quick { " (quick: r = 4.5, 6, 7.5 against r = 7.5, not the full ladder's r = 12)" } else { "" },
+        if lad.quick { " (quick: r = 4.5, 6, 9 against r = 9 over 14 strain units, not the full ladder's r = 12 over 30)" } else { "" },
     );
     for r in rows {
         let extra = match r.case.as_str() {
