@@ -31,8 +31,8 @@ use crate::preset::{parse_value, Override};
 /// with C = 1 (small-strain shear modulus G_s = κ_S/3, area modulus K_s = κ_S). The linear theory
 /// (rigid-sphere traction 5η E·n on a sphere balanced by a Hookean membrane) gives
 /// D = (5/4)(2 + ν_s)/(1 + ν_s) η γ̇ r/G_s, i.e. (25/12) η γ̇ r/G_s = (25/4) η γ̇ r/E_s for
-/// ν_s = ½: the 25/4 goes with the E_s-based Ca, which is the code's `flow.ca`. Ca = 0.01 is
-/// η γ̇ r/G_s = 0.03, where the theory's own O(Ca²) error is about 1 %.
+/// ν_s = ½: the 25/4 goes with the E_s-based Ca, which is the code's `flow.ca` (Ca = 0.01 is
+/// η γ̇ r/G_s = 0.03).
 pub const CAPSULE_CA: f64 = 0.01;
 /// Particle Reynolds number γ̇ r²/ν of every capsule rung (κ_S follows from it).
 pub const CAPSULE_RE: f64 = 0.1;
@@ -613,7 +613,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
     for r in rows {
         let _ = writeln!(
             csv,
-            "{},{},{:e},{:.3}",
+            "{},{},{:e},{:.6}",
             r.case, r.setting, r.error, r.wall_seconds
         );
     }
@@ -653,7 +653,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
             } else {
                 "–".into()
             },
-            f(r.wall_seconds, 1),
+            f(r.wall_seconds, if r.wall_seconds < 10.0 { 3 } else { 1 }),
             r.updates,
             f(r.value, 5),
             f(r.reference, 5),

@@ -222,7 +222,7 @@ pub fn single_cell(quick: bool, out: &Path) -> Result<Vec<SingleCellPoint>, AppE
             opt(p.taylor_d_mean, 3),
             p.flips_ie.unwrap_or(0),
             p.flips_orient.unwrap_or(0),
-            opt(p.volume_drift_max.map(|v| v * 100.0), 2).replace('–', "–") + " %",
+            opt(p.volume_drift_max.map(|v| v * 100.0), 2) + " %",
             p.wall_seconds
         );
     }
