@@ -685,47 +685,60 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
     Ok(())
 }
 
-/// log10 error against log10 wall seconds, one line per case (rungs in order of cost; the RBC
-/// reference, error 0, left out): `error_vs_time.png/.svg`.
+/// log10 error against log10 wall seconds, one dot per rung and one colour per case (the RBC
+/// reference, error 0, left out): `error_vs_time.png/.svg`. A one-point line is drawn as a dot,
+/// and the plot colours lines by position, so empty lines pad each dot to its case's colour.
 fn plot(out: &Path, rows: &[Row]) -> Result<(), AppError> {
     use crate::io::plot::{Line, Panel};
-    let series = |case: &str, err: &dyn Fn(&Row) -> f64| -> Vec<(f64, f64)> {
-        let mut p: Vec<(f64, f64)> = rows
-            .iter()
-            .filter(|r| r.case == case && err(r) > 0.0 && r.wall_seconds > 0.0)
-            .map(|r| (r.wall_seconds.log10(), err(r).log10()))
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
-            .collect();
-        p.sort_by(|a, b| a.0.total_cmp(&b.0));
-        p
-    };
-    let line = |label: &str, points| Line {
-        label: label.into(),
-        points,
-        dashed: false,
+    let dots = |cases: &[(&str, &str)], err: &dyn Fn(&Row) -> f64| -> Vec<Line> {
+        let mut lines: Vec<Line> = Vec::new();
+        for (c, (case, label)) in cases.iter().enumerate() {
+            let mut first = true;
+            for r in rows.iter().filter(|r| r.case == *case) {
+                let p = (r.wall_seconds.log10(), err(r).log10());
+                if !(p.0.is_finite() && p.1.is_finite()) {
+                    continue;
+                }
+                while lines.len() % 4 != c {
+                    lines.push(Line {
+                        label: String::new(),
+                        points: Vec::new(),
+                        dashed: false,
+                    });
+                }
+                lines.push(Line {
+                    label: if first {
+                        label.to_string()
+                    } else {
+                        String::new()
+                    },
+                    points: vec![p],
+                    dashed: false,
+                });
+                first = false;
+            }
+        }
+        lines
     };
     let panels = [
         Panel {
             title: "error against wall-clock time".into(),
             x_label: "log10 wall seconds".into(),
             y_label: "log10 error".into(),
-            lines: vec![
-                line(
-                    "shear wave |nu - nu0|/nu0",
-                    series("shear-wave", &|r| r.error),
-                ),
-                line(
-                    "capsule |D - 25Ca/4|/(25Ca/4)",
-                    series("capsule", &|r| r.error),
-                ),
-                line("RBC |w - w_ref|/w_ref", series("rbc", &|r| r.error)),
-            ],
+            lines: dots(
+                &[
+                    ("shear-wave", "shear wave |nu - nu0|/nu0"),
+                    ("capsule", "capsule |D - 25Ca/4|/(25Ca/4)"),
+                    ("rbc", "RBC |w - w_ref|/w_ref"),
+                ],
+                &|r| r.error,
+            ),
         },
         Panel {
             title: "RBC inclination against the finest run".into(),
             x_label: "log10 wall seconds".into(),
             y_label: "log10 |theta - theta_ref| (deg)".into(),
-            lines: vec![line("RBC |theta - theta_ref|", series("rbc", &|r| r.extra))],
+            lines: dots(&[("rbc", "RBC |theta - theta_ref|")], &|r| r.extra),
         },
     ];
     crate::io::plot::write(out, "error_vs_time", &panels, 2)?;
