@@ -354,8 +354,11 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 "single-cell" => rheoscope::study::single_cell(quick, &out).map(|_| ()),
                 "stability" => rheoscope::study::stability::stability(quick, &out).map(|_| ()),
                 "paper" => rheoscope::study::paper::paper(quick, yes, &out).map(|_| ()),
+                "error-vs-time" => {
+                    rheoscope::study::error_vs_time::error_vs_time(quick, &out).map(|_| ())
+                }
                 _ => Err(AppError::BadInput(format!(
-                    "no study `{name}`; available: single-cell, stability, paper"
+                    "no study `{name}`; available: single-cell, stability, paper, error-vs-time"
                 ))),
             }
         }

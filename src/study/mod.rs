@@ -1,6 +1,7 @@
 //! Multi-run studies: validation ladders and sweeps, each a sequence of ordinary headless runs
 //! (one run folder each) followed by a table, a CSV and a plot.
 
+pub mod error_vs_time;
 pub mod paper;
 pub mod stability;
 
@@ -222,7 +223,7 @@ pub fn single_cell(quick: bool, out: &Path) -> Result<Vec<SingleCellPoint>, AppE
             opt(p.taylor_d_mean, 3),
             p.flips_ie.unwrap_or(0),
             p.flips_orient.unwrap_or(0),
-            opt(p.volume_drift_max.map(|v| v * 100.0), 2).replace('–', "–") + " %",
+            opt(p.volume_drift_max.map(|v| v * 100.0), 2) + " %",
             p.wall_seconds
         );
     }
