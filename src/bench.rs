@@ -5,8 +5,13 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::preset::{Override, Plan};
-use crate::scene::{StageTimes, World};
+use crate::contact::CellList;
+use crate::coupling::Kernel;
+use crate::membrane::mesh::SplitMix64;
+use crate::membrane::{geometry, CellModel};
+use crate::preset::{CellsPlan, Override, Plan};
+use crate::scene::cells::{membrane_params, reference_mesh};
+use crate::scene::{Cells, StageTimes, World};
 
 /// The report of `bench step`.
 #[derive(Clone, Debug, Serialize)]
@@ -19,7 +24,9 @@ pub struct StepBenchReport {
     pub cells: usize,
     /// Vertices in all.
     pub vertices: usize,
-    /// Kernel (phi2, phi3, phi4).
+    /// How the cells were placed for the timing.
+    pub placement: String,
+    /// The preset's kernel (phi2, phi3, phi4): the one the top-level figures are for.
     pub kernel: String,
     /// Threads of the timed run.
     pub threads: usize,
@@ -33,10 +40,27 @@ pub struct StepBenchReport {
     pub stages: StageTimes,
     /// Milliseconds per fluid-only step on the same box, all threads.
     pub fluid_only_ms_per_step: f64,
+    /// The two fluid-only timings (before and after the cell runs) whose mean is used.
+    pub fluid_only_ms_per_step_runs: [f64; 2],
     /// `ms_per_step / fluid_only_ms_per_step`.
     pub ratio_to_fluid_only: f64,
+    /// The same, all threads, for each kernel.
+    pub by_kernel: Vec<KernelTiming>,
     /// Steps timed.
     pub steps: usize,
+}
+
+/// One kernel's line of `bench step`.
+#[derive(Clone, Debug, Serialize)]
+pub struct KernelTiming {
+    /// phi2, phi3 or phi4.
+    pub kernel: String,
+    /// Milliseconds per whole step, all threads.
+    pub ms_per_step: f64,
+    /// `ms_per_step / fluid_only_ms_per_step`.
+    pub ratio_to_fluid_only: f64,
+    /// Milliseconds per step by stage, all threads.
+    pub stages: StageTimes,
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -44,6 +68,109 @@ fn pool(threads: usize) -> rayon::ThreadPool {
         .num_threads(threads)
         .build()
         .expect("rayon pool")
+}
+
+/// The cells of a suspension plan on a lattice, for timing only: flat cells (normal along z) on
+/// a hexagonal grid in layers filling the free part of the box, in a shuffled order (the packer
+/// too leaves neighbouring cells far apart in memory), and the wall layers the packer would
+/// build. Packing the paper's boxes takes minutes; a step's cost depends on the numbers of cells
+/// and vertices, and on positions only through the contact pairs (here every cell is within
+/// about one spacing of its neighbours, as in a dense suspension). None if the lattice cannot
+/// hold the cells.
+pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> Option<Cells> {
+    let reference = reference_mesh(c);
+    let nv = reference.positions.len();
+    let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
+    let radius_xy = reference
+        .positions
+        .iter()
+        .map(|p| (p[0] * p[0] + p[1] * p[1]).sqrt())
+        .fold(0.0, f64::max);
+    let half_t = reference
+        .positions
+        .iter()
+        .map(|p| p[2].abs())
+        .fold(0.0, f64::max);
+    let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);
+    let n_free = crate::scene::placement::cell_count(c, size, ell.volume);
+    // Wall layers as the packer builds them: a square grid `gap` off each wall.
+    let gap = range + 0.5;
+    let mut centres = Vec::new();
+    let mut walls = Vec::new();
+    let layer_top = if c.wall_layer {
+        let pitch = 2.0 * radius_xy + 1.0;
+        let (wx, wy) = ((lx / pitch).floor().max(1.0), (ly / pitch).floor().max(1.0));
+        for z in [half_t + gap, lz - half_t - gap] {
+            for j in 0..wy as usize {
+                for i in 0..wx as usize {
+                    walls.push([(i as f64 + 0.5) * lx / wx, (j as f64 + 0.5) * ly / wy, z]);
+                }
+            }
+        }
+        2.0 * half_t + gap
+    } else {
+        0.0
+    };
+    // Free cells: hexagonal layers (an even number of rows, so the grid is periodic).
+    let d = 2.0 * radius_xy + 0.5;
+    let per_row = (lx / d).floor() as usize;
+    let rows = 2 * ((ly / (d * 0.75f64.sqrt())).floor() as usize / 2);
+    let per_layer = per_row * rows;
+    if per_layer == 0 {
+        return None;
+    }
+    let layers = n_free.div_ceil(per_layer);
+    let (zlo, zhi) = (layer_top + range + half_t, lz - layer_top - range - half_t);
+    let dz = if layers > 1 {
+        (zhi - zlo) / (layers - 1) as f64
+    } else {
+        0.0
+    };
+    if zhi < zlo || (layers > 1 && dz < 2.0 * half_t + 0.3) {
+        return None;
+    }
+    let (sx, sy) = (lx / per_row as f64, ly / rows as f64);
+    for l in 0..layers {
+        for r in 0..rows {
+            for i in 0..per_row {
+                let x = (i as f64 + 0.25 + 0.5 * (r % 2) as f64) * sx;
+                let z = if layers > 1 { zlo + l as f64 * dz } else { lz / 2.0 };
+                centres.push([x, (r as f64 + 0.5) * sy, z]);
+            }
+        }
+    }
+    centres.truncate(n_free);
+    let mut rng = SplitMix64(seed);
+    for i in (1..centres.len()).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        centres.swap(i, j);
+    }
+    let n_cells = centres.len() + walls.len();
+    let mut x = Vec::with_capacity(n_cells * nv);
+    for p in centres.iter().chain(&walls) {
+        x.extend(reference.positions.iter().map(|q| [p[0] + q[0], p[1] + q[1], p[2] + q[2]]));
+    }
+    let anchors = x[centres.len() * nv..].to_vec();
+    let nvt = x.len();
+    Some(Cells {
+        model: CellModel::new(&reference, membrane_params(c)),
+        n_cells,
+        wall_cells: walls.len(),
+        f: vec![[0.0; 3]; nvt],
+        u: vec![[0.0; 3]; nvt],
+        energy: vec![0.0; n_cells],
+        x,
+        rest_semi_axes: ell.semi_axes,
+        rest_volume: ell.volume,
+        rest_area: geometry::area(&reference.positions, &reference.triangles),
+        reference,
+        touched: Vec::new(),
+        anchors,
+        wall_spring: c.wall_spring,
+        cell_list: (n_cells > 1).then(|| CellList::new(size, range)),
+        placement: None,
+        min_distance: f64::INFINITY,
+    })
 }
 
 /// Times `steps` steps of a world after a short warm-up; returns (ms per step, stage times).
@@ -72,8 +199,9 @@ fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes) {
     (ms, st)
 }
 
-/// Times a preset's step, stage by stage, with 1 and `threads` threads, and the fluid-only
-/// step on the same box.
+/// Times a preset's step, stage by stage: with all threads for each of φ2, φ3 and φ4, with one
+/// thread for the preset's kernel, and the fluid-only step on the same box (timed before and
+/// after the cell runs, the mean used, as the machine may be shared).
 pub fn step(
     preset: &str,
     overrides: &[Override],
@@ -84,32 +212,71 @@ pub fn step(
     let size = plan
         .box_size
         .ok_or("`bench step` needs a scene with a fluid")?;
-    let build = |p: &Plan| World::new(p).map_err(|e| e.to_string());
-    let mut world = build(&plan)?;
+    let suspension = plan.cells.as_ref().is_some_and(|c| {
+        c.wall_layer || !matches!(c.population, crate::preset::Population::Count(1))
+    });
+    let lattice = match (&plan.cells, suspension) {
+        (Some(c), true) => lattice_cells(c, size, plan.seed, plan.contact_range),
+        _ => None,
+    };
+    let placement = match (suspension, lattice.is_some()) {
+        (false, _) => "one cell at the centre, as in a run".to_string(),
+        (true, true) => "suspension on a lattice for timing (flat cells in hexagonal layers, shuffled order); a run packs them instead, which takes minutes".to_string(),
+        (true, false) => "suspension packed as in a run (it does not fit the timing lattice)".to_string(),
+    };
+    let mut world = match lattice {
+        Some(c) => World::with_cells(&plan, Some(c)),
+        None => World::new(&plan).map_err(|e| e.to_string())?,
+    };
     let cells = world.cells.as_ref().map(|c| c.n_cells).unwrap_or(0);
     let vertices = world.cells.as_ref().map(|c| c.x.len()).unwrap_or(0);
-    let (ms, stages) = pool(threads).install(|| time_world(&mut world, steps));
-    let mut w1 = build(&plan)?;
-    let (ms1, _) = pool(1).install(|| time_world(&mut w1, steps.div_ceil(2).max(1)));
     let mut fluid_plan = plan.clone();
     fluid_plan.flow = crate::preset::FlowSpec::WallSpeed(plan.wall_speed());
     fluid_plan.cells = None;
-    let mut wf = build(&fluid_plan)?;
-    let (msf, _) = pool(threads).install(|| time_world(&mut wf, steps));
+    let mut wf = World::with_cells(&fluid_plan, None);
+    let all = pool(threads);
+    let (msf_a, _) = all.install(|| time_world(&mut wf, steps));
+    let mut kernels = Vec::new();
+    for k in [2u8, 3, 4] {
+        world.kernel = Kernel::from_points(k);
+        let (ms, stages) = all.install(|| time_world(&mut world, steps));
+        kernels.push((k, ms, stages));
+    }
+    world.kernel = Kernel::from_points(plan.kernel);
+    let (ms1, _) = pool(1).install(|| time_world(&mut world, steps.div_ceil(2).max(1)));
+    let (msf_b, _) = all.install(|| time_world(&mut wf, steps));
+    let msf = 0.5 * (msf_a + msf_b);
     let nodes = plan.nodes() as f64;
+    let by_kernel: Vec<KernelTiming> = kernels
+        .into_iter()
+        .map(|(k, ms, stages)| KernelTiming {
+            kernel: format!("phi{k}"),
+            ms_per_step: ms,
+            ratio_to_fluid_only: ms / msf,
+            stages,
+        })
+        .collect();
+    let main = by_kernel
+        .iter()
+        .find(|t| t.kernel == format!("phi{}", plan.kernel))
+        .expect("the preset's kernel is one of the three")
+        .clone();
     Ok(StepBenchReport {
         preset: plan.name.clone(),
         size,
         cells,
         vertices,
-        kernel: format!("phi{}", plan.kernel),
+        placement,
+        kernel: main.kernel,
         threads,
-        mlups: nodes / (ms * 1e3),
+        mlups: nodes / (main.ms_per_step * 1e3),
         mlups_1t: nodes / (ms1 * 1e3),
-        ms_per_step: ms,
-        stages,
+        ms_per_step: main.ms_per_step,
+        stages: main.stages,
         fluid_only_ms_per_step: msf,
-        ratio_to_fluid_only: ms / msf,
+        fluid_only_ms_per_step_runs: [msf_a, msf_b],
+        ratio_to_fluid_only: main.ratio_to_fluid_only,
+        by_kernel,
         steps,
     })
 }

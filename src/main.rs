@@ -306,10 +306,15 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     if json {
                         println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
                     } else {
-                        let s = &r.stages;
-                        println!("{}: box {:?}, {} cells ({} vertices), kernel {}, {} threads", r.preset, r.size, r.cells, r.vertices, r.kernel, r.threads);
-                        println!("  ms per step {:.3} (fluid-only step {:.3}, ratio {:.2}); {:.1} MLUPS ({:.1} with 1 thread)", r.ms_per_step, r.fluid_only_ms_per_step, r.ratio_to_fluid_only, r.mlups, r.mlups_1t);
-                        println!("  stages (ms): membrane {:.3}  spread {:.3}  fluid {:.3}  interpolate {:.3}  advect {:.3}  observe {:.3}", s.membrane, s.spread, s.fluid, s.interpolate, s.advect, s.observe);
+                        println!("{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure", r.preset, r.size, r.cells, r.vertices, r.threads, r.steps);
+                        println!("  cells: {}", r.placement);
+                        println!("  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})", r.fluid_only_ms_per_step, r.fluid_only_ms_per_step_runs[0], r.fluid_only_ms_per_step_runs[1]);
+                        println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "spread", "fluid", "interp", "advect");
+                        for k in &r.by_kernel {
+                            let s = &k.stages;
+                            println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.spread, s.fluid, s.interpolate, s.advect);
+                        }
+                        println!("  {}: {:.1} MLUPS, {:.1} with 1 thread", r.kernel, r.mlups, r.mlups_1t);
                     }
                     Ok(())
                 }
