@@ -188,6 +188,7 @@ fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes) {
     let n = st.steps.max(1) as f64;
     for v in [
         &mut st.membrane,
+        &mut st.contact,
         &mut st.spread,
         &mut st.fluid,
         &mut st.interpolate,

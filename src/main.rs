@@ -312,7 +312,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "spread", "fluid", "interp", "advect");
                         for k in &r.by_kernel {
                             let s = &k.stages;
-                            println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.spread, s.fluid, s.interpolate, s.advect);
+                            println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.contact, s.spread, s.fluid, s.interpolate, s.advect);
                         }
                         println!("  {}: {:.1} MLUPS, {:.1} with 1 thread", r.kernel, r.mlups, r.mlups_1t);
                     }

@@ -153,55 +153,196 @@ impl Stencil {
     }
 }
 
-/// Adds the vertex forces to the force field: F(x) += Σ_v F_v δ(x − X_v), and records every
-/// node touched in `touched` (so the next step can clear just those).
-/// Serial and in vertex order, so the result does not depend on the thread count.
-#[allow(clippy::too_many_arguments)]
-pub fn spread(
-    kernel: Kernel,
-    size: [usize; 3],
-    positions: &[[f64; 3]],
-    forces: &[[f64; 3]],
-    fx: &mut [f64],
-    fy: &mut [f64],
-    fz: &mut [f64],
-    touched: &mut Vec<usize>,
-) {
-    for (p, f) in positions.iter().zip(forces) {
-        let s = Stencil::new(kernel, *p, size);
-        s.for_each(size, |i, w| {
-            fx[i] += w * f[0];
-            fy[i] += w * f[1];
-            fz[i] += w * f[2];
-            touched.push(i);
-        });
-    }
+/// Planes per slab: at least the widest support, so a vertex binned to slab s (by its first z
+/// node) writes only into slabs s and s + 1.
+const SLAB: usize = 4;
+
+/// The immersed-boundary work of one step, kept between steps: vertices binned into slabs of
+/// [`SLAB`] z planes, the force-field rows (y, z) the last spreading wrote, and the lattice
+/// velocity on those rows.
+///
+/// Spreading runs in two colours, the even slabs in parallel and then the odd ones: a slab's
+/// vertices write only into their own slab and the next, so no two tasks write the same node,
+/// and every node sums its contributions in one fixed order (slab, then vertex order), the same
+/// for any thread count.
+#[derive(Debug, Default)]
+pub struct Coupler {
+    /// Vertex indices by slab, in vertex order within a slab.
+    order: Vec<u32>,
+    /// Start of each slab's vertices in `order` (slabs + 1 entries).
+    starts: Vec<usize>,
+    /// Rows j + ny·k that hold spread force (and so need the velocity).
+    rows: Vec<bool>,
+    /// Lattice velocity on the rows in `rows`, canonical index.
+    ux: Vec<f64>,
+    /// y component.
+    uy: Vec<f64>,
+    /// z component.
+    uz: Vec<f64>,
 }
 
-/// Interpolates the velocity to every vertex: U_v = Σ_x u(x) δ(x − X_v), with `velocity`
-/// giving u at a node's linear index.
-pub fn interpolate(
-    kernel: Kernel,
-    size: [usize; 3],
-    positions: &[[f64; 3]],
-    velocity: impl Fn(usize) -> [f64; 3] + Sync,
-    out: &mut [[f64; 3]],
-) {
-    use rayon::prelude::*;
-    out.par_iter_mut()
-        .zip(positions.par_iter())
-        .with_min_len(256)
-        .for_each(|(u, p)| {
-            let s = Stencil::new(kernel, *p, size);
-            let mut acc = [0.0; 3];
-            s.for_each(size, |i, w| {
-                let v = velocity(i);
-                acc[0] += w * v[0];
-                acc[1] += w * v[1];
-                acc[2] += w * v[2];
+impl Coupler {
+    /// Zeroes the force left by the last spreading and adds the vertex forces to the field:
+    /// F(x) = Σ_v F_v δ(x − X_v). On a new `Coupler` the whole field is zeroed first (so a field
+    /// of unknown content, e.g. after a restore, is fine).
+    #[allow(clippy::too_many_arguments)]
+    pub fn spread(
+        &mut self,
+        kernel: Kernel,
+        size: [usize; 3],
+        positions: &[[f64; 3]],
+        forces: &[[f64; 3]],
+        fx: &mut [f64],
+        fy: &mut [f64],
+        fz: &mut [f64],
+    ) {
+        use rayon::prelude::*;
+        let [nx, ny, nz] = size;
+        let (layer, n) = (nx * ny, nx * ny * nz);
+        assert!(
+            fx.len() == n && fy.len() == n && fz.len() == n && forces.len() == positions.len(),
+            "spread: the force field must hold {n} nodes and every vertex a force"
+        );
+        if self.rows.len() != ny * nz {
+            fx.par_iter_mut().for_each(|v| *v = 0.0);
+            fy.par_iter_mut().for_each(|v| *v = 0.0);
+            fz.par_iter_mut().for_each(|v| *v = 0.0);
+            self.rows = vec![false; ny * nz];
+            self.ux = vec![0.0; n];
+            self.uy = vec![0.0; n];
+            self.uz = vec![0.0; n];
+        }
+        self.bin(kernel, size, positions);
+        let (order, starts) = (&self.order[..], &self.starts[..]);
+        let slabs = starts.len() - 1;
+        // One task per slab s of this colour: it owns the planes of slabs s and s + 1, starting
+        // at `first_plane` (plane 0 for the even colour, SLAB for the odd one).
+        let run = |first_plane: usize,
+                   clear: bool,
+                   fx: &mut [f64],
+                   fy: &mut [f64],
+                   fz: &mut [f64],
+                   rows: &mut [bool]| {
+            let span = 2 * SLAB;
+            fx.par_chunks_mut(span * layer)
+                .zip(fy.par_chunks_mut(span * layer))
+                .zip(fz.par_chunks_mut(span * layer))
+                .zip(rows.par_chunks_mut(span * ny))
+                .enumerate()
+                .for_each(|(c, (((gx, gy), gz), gr))| {
+                    if clear {
+                        for (r, dirty) in gr.iter_mut().enumerate() {
+                            if std::mem::take(dirty) {
+                                let row = r * nx..(r + 1) * nx;
+                                gx[row.clone()].fill(0.0);
+                                gy[row.clone()].fill(0.0);
+                                gz[row].fill(0.0);
+                            }
+                        }
+                    }
+                    let slab = first_plane / SLAB + 2 * c;
+                    if slab >= slabs {
+                        return;
+                    }
+                    let base_row = (first_plane + span * c) * ny;
+                    for &v in &order[starts[slab]..starts[slab + 1]] {
+                        let v = v as usize;
+                        let s = Stencil::new(kernel, positions[v], size);
+                        let f = forces[v];
+                        for c in 0..s.nz {
+                            for b in 0..s.n {
+                                let r = s.iy[b] + ny * s.iz[c] - base_row;
+                                gr[r] = true;
+                                let wyz = s.wy[b] * s.wz[c];
+                                let row = r * nx;
+                                for a in 0..s.n {
+                                    let (i, w) = (s.ix[a] + row, s.wx[a] * wyz);
+                                    gx[i] += w * f[0];
+                                    gy[i] += w * f[1];
+                                    gz[i] += w * f[2];
+                                }
+                            }
+                        }
+                    }
+                });
+        };
+        run(0, true, fx, fy, fz, &mut self.rows);
+        if nz > SLAB {
+            let (o, r) = (SLAB * layer, SLAB * ny);
+            run(SLAB, false, &mut fx[o..], &mut fy[o..], &mut fz[o..], &mut self.rows[r..]);
+        }
+    }
+
+    /// Sorts the vertices into slabs by the first z node of their support (counting sort, so
+    /// vertex order within a slab).
+    fn bin(&mut self, kernel: Kernel, size: [usize; 3], positions: &[[f64; 3]]) {
+        let nz = size[2];
+        let slabs = nz.div_ceil(SLAB);
+        let slab_of = |p: &[f64; 3]| (kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize) / SLAB;
+        self.starts.clear();
+        self.starts.resize(slabs + 1, 0);
+        for p in positions {
+            self.starts[slab_of(p) + 1] += 1;
+        }
+        for s in 0..slabs {
+            self.starts[s + 1] += self.starts[s];
+        }
+        let mut next = self.starts[..slabs].to_vec();
+        self.order.resize(positions.len(), 0);
+        for (v, p) in positions.iter().enumerate() {
+            let s = slab_of(p);
+            self.order[next[s]] = v as u32;
+            next[s] += 1;
+        }
+    }
+
+    /// Interpolates the velocity to every vertex, U_v = Σ_x u(x) δ(x − X_v), with `velocity`
+    /// giving u at a node's linear index. The positions must be those of the last
+    /// [`Coupler::spread`]: u is evaluated once per node on the rows that spreading wrote.
+    pub fn interpolate(
+        &mut self,
+        kernel: Kernel,
+        size: [usize; 3],
+        positions: &[[f64; 3]],
+        velocity: impl Fn(usize) -> [f64; 3] + Sync,
+        out: &mut [[f64; 3]],
+    ) {
+        use rayon::prelude::*;
+        let [nx, ny, nz] = size;
+        assert!(
+            self.rows.len() == ny * nz && out.len() == positions.len(),
+            "interpolate: call spread at the same positions first"
+        );
+        let rows = &self.rows;
+        self.ux
+            .par_chunks_mut(nx)
+            .zip(self.uy.par_chunks_mut(nx))
+            .zip(self.uz.par_chunks_mut(nx))
+            .enumerate()
+            .with_min_len(ny)
+            .for_each(|(r, ((x, y), z))| {
+                if rows[r] {
+                    for i in 0..nx {
+                        let u = velocity(r * nx + i);
+                        (x[i], y[i], z[i]) = (u[0], u[1], u[2]);
+                    }
+                }
             });
-            *u = acc;
-        });
+        let (ux, uy, uz) = (&self.ux[..], &self.uy[..], &self.uz[..]);
+        out.par_iter_mut()
+            .zip(positions.par_iter())
+            .with_min_len(256)
+            .for_each(|(u, p)| {
+                let s = Stencil::new(kernel, *p, size);
+                let mut acc = [0.0; 3];
+                s.for_each(size, |i, w| {
+                    acc[0] += w * ux[i];
+                    acc[1] += w * uy[i];
+                    acc[2] += w * uz[i];
+                });
+                *u = acc;
+            });
+    }
 }
 
 #[cfg(test)]
@@ -235,14 +376,17 @@ mod tests {
     fn linear_field_exact() {
         let size = [8, 12, 20];
         let vel = |i: usize| {
-            let (x, y, z) = (i % 8, (i / 8) % 12, i / 96);
-            let _ = x;
+            let (y, z) = ((i / 8) % 12, i / 96);
             [0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0]
         };
         for k in KERNELS {
             let pos = vec![[0.2, 5.3, 9.7], [7.9, 6.1, 4.4]];
             let mut out = vec![[0.0; 3]; 2];
-            interpolate(k, size, &pos, vel, &mut out);
+            let mut ib = Coupler::default();
+            let mut f = vec![vec![0.0; 8 * 12 * 20]; 3];
+            let [fx, fy, fz] = &mut f[..] else { unreachable!() };
+            ib.spread(k, size, &pos, &[[0.0; 3]; 2], fx, fy, fz);
+            ib.interpolate(k, size, &pos, vel, &mut out);
             for (p, u) in pos.iter().zip(&out) {
                 assert!((u[0] - (0.3 + 0.01 * p[2])).abs() < 1e-14, "{k:?} {u:?}");
                 assert!((u[1] - 0.02 * p[1]).abs() < 1e-14, "{k:?} {u:?}");
@@ -260,16 +404,7 @@ mod tests {
             let pos = vec![[0.1, 5.95, 0.3], [3.0, 3.0, 9.9], [2.2, 0.4, 5.0]];
             let f = vec![[1.0, -2.0, 0.5], [0.3, 0.7, -1.1], [-0.4, 0.1, 2.0]];
             let (mut fx, mut fy, mut fz) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            spread(
-                k,
-                size,
-                &pos,
-                &f,
-                &mut fx,
-                &mut fy,
-                &mut fz,
-                &mut Vec::new(),
-            );
+            Coupler::default().spread(k, size, &pos, &f, &mut fx, &mut fy, &mut fz);
             let tot = [
                 fx.iter().sum::<f64>(),
                 fy.iter().sum::<f64>(),
@@ -279,6 +414,50 @@ mod tests {
             for d in 0..3 {
                 assert!((tot[d] - want[d]).abs() < 1e-14, "{k:?} {tot:?}");
             }
+        }
+    }
+
+    /// The slab-parallel spreading equals a plain serial sum over the vertices (to round-off:
+    /// only the order of the additions differs), is bit-identical with 1 and 3 threads, and a
+    /// second spreading at other positions leaves nothing of the first behind.
+    #[test]
+    fn spread_parallel_matches_serial() {
+        let size = [10, 9, 23];
+        let n = 10 * 9 * 23;
+        let mut r = crate::membrane::mesh::SplitMix64(7);
+        let mut cloud = |m: usize| -> Vec<[f64; 3]> {
+            (0..m)
+                .map(|_| [r.next_f64() * 10.0, r.next_f64() * 9.0, r.next_f64() * 23.6 - 0.3])
+                .collect()
+        };
+        let (p1, p2, f) = (cloud(400), cloud(300), cloud(400));
+        for k in KERNELS {
+            let mut want = vec![vec![0.0; n]; 3];
+            for (p, g) in p2.iter().zip(&f) {
+                Stencil::new(k, *p, size).for_each(size, |i, w| {
+                    for d in 0..3 {
+                        want[d][i] += w * g[d];
+                    }
+                });
+            }
+            let mut got = Vec::new();
+            for threads in [1, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let mut ib = Coupler::default();
+                let mut ff = vec![vec![f64::NAN; n]; 3];
+                pool.install(|| {
+                    let [fx, fy, fz] = &mut ff[..] else { unreachable!() };
+                    ib.spread(k, size, &p1, &f, fx, fy, fz);
+                    ib.spread(k, size, &p2, &f[..300], fx, fy, fz);
+                });
+                for d in 0..3 {
+                    for i in 0..n {
+                        assert!((ff[d][i] - want[d][i]).abs() < 1e-13, "{k:?} node {i}");
+                    }
+                }
+                got.push(ff);
+            }
+            assert!(got[0] == got[1], "{k:?}: the thread count changed the spread force");
         }
     }
 }

@@ -12,7 +12,7 @@ pub mod stretch;
 use std::time::Instant;
 
 use crate::contact::{self, ContactParams};
-use crate::coupling::{self, Kernel};
+use crate::coupling::{Coupler, Kernel};
 use crate::fluid::{Fluid, InitialFlow};
 use crate::preset::{Override, Plan};
 pub use cells::Cells;
@@ -32,8 +32,10 @@ pub enum SceneError {
 /// Milliseconds spent per stage, accumulated over the steps since the last reset.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct StageTimes {
-    /// Membrane and contact forces.
+    /// Membrane forces.
     pub membrane: f64,
+    /// Wall, cell–cell and anchor forces.
+    pub contact: f64,
     /// Spreading forces to the lattice.
     pub spread: f64,
     /// Collide and stream.
@@ -66,6 +68,8 @@ pub struct World {
     pub strain: f64,
     /// Per-stage timers, when enabled.
     pub timers: Option<StageTimes>,
+    /// Immersed-boundary work kept between steps (slab bins, written rows, node velocities).
+    pub coupler: Coupler,
 }
 
 impl World {
@@ -84,6 +88,12 @@ impl World {
             }
             _ => None,
         };
+        Ok(World::with_cells(plan, cells))
+    }
+
+    /// The world of a plan with cells built by the caller (`bench step` times a suspension on a
+    /// lattice instead of packing it).
+    pub fn with_cells(plan: &Plan, cells: Option<Cells>) -> World {
         let fluid = plan.box_size.map(|size| {
             // A fluid-only scene starts at rest (reaching the steady profile is its test); cells
             // start in the developed shear flow they are to be studied in.
@@ -94,7 +104,7 @@ impl World {
             };
             Fluid::new(size, &plan.fluid, plan.wall_speed(), cells.is_some(), init)
         });
-        Ok(World {
+        World {
             plan: plan.clone(),
             fluid,
             cells,
@@ -106,7 +116,8 @@ impl World {
             step: 0,
             strain: 0.0,
             timers: None,
-        })
+            coupler: Coupler::default(),
+        }
     }
 
     /// Nominal shear rate now.
@@ -125,6 +136,7 @@ impl World {
             // (1) membrane and contact forces from the current positions
             c.f.iter_mut().for_each(|f| *f = [0.0; 3]);
             crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
+            lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
             contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);
             if let Some(list) = c.cell_list.as_mut() {
                 // Cell–cell repulsion (only scenes with several cells have a cell list).
@@ -135,34 +147,13 @@ impl World {
                 let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();
                 contact::anchor_forces(c.wall_spring, &c.x[start..], &c.anchors, &mut c.f[start..]);
             }
-            lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
+            lap.add(self.timers.as_mut().map(|t| &mut t.contact));
             // (2) spread them to the lattice
             let ff = fluid
                 .force_field_mut()
                 .expect("a scene with cells has a force field");
-            // Clear only what the last spreading touched: the rest of the field is still zero.
-            // With no record (a new or restored world) clear everything once.
-            if c.touched.is_empty() {
-                ff.fx.fill(0.0);
-                ff.fy.fill(0.0);
-                ff.fz.fill(0.0);
-            }
-            for &i in &c.touched {
-                ff.fx[i] = 0.0;
-                ff.fy[i] = 0.0;
-                ff.fz[i] = 0.0;
-            }
-            c.touched.clear();
-            coupling::spread(
-                self.kernel,
-                size,
-                &c.x,
-                &c.f,
-                &mut ff.fx,
-                &mut ff.fy,
-                &mut ff.fz,
-                &mut c.touched,
-            );
+            self.coupler
+                .spread(self.kernel, size, &c.x, &c.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
             lap.add(self.timers.as_mut().map(|t| &mut t.spread));
         }
         // (3) collide with the force and stream, walls included
@@ -171,7 +162,8 @@ impl World {
         if let Some(c) = self.cells.as_mut() {
             // (4, 5) velocity with the half-force correction, interpolated to the vertices
             let f: &Fluid = fluid;
-            coupling::interpolate(self.kernel, size, &c.x, |i| f.velocity(i), &mut c.u);
+            self.coupler
+                .interpolate(self.kernel, size, &c.x, |i| f.velocity(i), &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
             for (x, u) in c.x.iter_mut().zip(&c.u) {
