@@ -309,7 +309,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         println!("{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure", r.preset, r.size, r.cells, r.vertices, r.threads, r.steps);
                         println!("  cells: {}", r.placement);
                         println!("  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})", r.fluid_only_ms_per_step, r.fluid_only_ms_per_step_runs[0], r.fluid_only_ms_per_step_runs[1]);
-                        println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "spread", "fluid", "interp", "advect");
+                        println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "contact", "spread", "fluid", "interp", "advect");
                         for k in &r.by_kernel {
                             let s = &k.stages;
                             println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.contact, s.spread, s.fluid, s.interpolate, s.advect);

@@ -174,11 +174,7 @@ pub struct Coupler {
     /// Rows j + ny·k that hold spread force (and so need the velocity).
     rows: Vec<bool>,
     /// Lattice velocity on the rows in `rows`, canonical index.
-    ux: Vec<f64>,
-    /// y component.
-    uy: Vec<f64>,
-    /// z component.
-    uz: Vec<f64>,
+    u: Vec<[f64; 3]>,
 }
 
 impl Coupler {
@@ -208,9 +204,7 @@ impl Coupler {
             fy.par_iter_mut().for_each(|v| *v = 0.0);
             fz.par_iter_mut().for_each(|v| *v = 0.0);
             self.rows = vec![false; ny * nz];
-            self.ux = vec![0.0; n];
-            self.uy = vec![0.0; n];
-            self.uz = vec![0.0; n];
+            self.u = vec![[0.0; 3]; n];
         }
         self.bin(kernel, size, positions);
         let (order, starts) = (&self.order[..], &self.starts[..]);
@@ -296,15 +290,16 @@ impl Coupler {
         }
     }
 
-    /// Interpolates the velocity to every vertex, U_v = Σ_x u(x) δ(x − X_v), with `velocity`
-    /// giving u at a node's linear index. The positions must be those of the last
-    /// [`Coupler::spread`]: u is evaluated once per node on the rows that spreading wrote.
+    /// Interpolates the velocity to every vertex, U_v = Σ_x u(x) δ(x − X_v), with
+    /// `velocity_row(r, scratch, u)` filling u of the nx nodes of row r = j + ny·k (`scratch`:
+    /// nx slots of work space). The positions must be those of the last [`Coupler::spread`]:
+    /// u is evaluated once per node, on the rows that spreading wrote.
     pub fn interpolate(
         &mut self,
         kernel: Kernel,
         size: [usize; 3],
         positions: &[[f64; 3]],
-        velocity: impl Fn(usize) -> [f64; 3] + Sync,
+        velocity_row: impl Fn(usize, &mut [[f64; 4]], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
         use rayon::prelude::*;
@@ -314,21 +309,19 @@ impl Coupler {
             "interpolate: call spread at the same positions first"
         );
         let rows = &self.rows;
-        self.ux
+        self.u
             .par_chunks_mut(nx)
-            .zip(self.uy.par_chunks_mut(nx))
-            .zip(self.uz.par_chunks_mut(nx))
             .enumerate()
             .with_min_len(ny)
-            .for_each(|(r, ((x, y), z))| {
-                if rows[r] {
-                    for i in 0..nx {
-                        let u = velocity(r * nx + i);
-                        (x[i], y[i], z[i]) = (u[0], u[1], u[2]);
+            .for_each_init(
+                || vec![[0.0; 4]; nx],
+                |scratch, (r, u)| {
+                    if rows[r] {
+                        velocity_row(r, scratch, u);
                     }
-                }
-            });
-        let (ux, uy, uz) = (&self.ux[..], &self.uy[..], &self.uz[..]);
+                },
+            );
+        let vel = &self.u[..];
         out.par_iter_mut()
             .zip(positions.par_iter())
             .with_min_len(256)
@@ -336,9 +329,9 @@ impl Coupler {
                 let s = Stencil::new(kernel, *p, size);
                 let mut acc = [0.0; 3];
                 s.for_each(size, |i, w| {
-                    acc[0] += w * ux[i];
-                    acc[1] += w * uy[i];
-                    acc[2] += w * uz[i];
+                    acc[0] += w * vel[i][0];
+                    acc[1] += w * vel[i][1];
+                    acc[2] += w * vel[i][2];
                 });
                 *u = acc;
             });
@@ -375,9 +368,9 @@ mod tests {
     #[test]
     fn linear_field_exact() {
         let size = [8, 12, 20];
-        let vel = |i: usize| {
-            let (y, z) = ((i / 8) % 12, i / 96);
-            [0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0]
+        let vel = |r: usize, _: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+            let (y, z) = (r % 12, r / 12);
+            u.fill([0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0]);
         };
         for k in KERNELS {
             let pos = vec![[0.2, 5.3, 9.7], [7.9, 6.1, 4.4]];
@@ -458,6 +451,40 @@ mod tests {
                 got.push(ff);
             }
             assert!(got[0] == got[1], "{k:?}: the thread count changed the spread force");
+        }
+    }
+
+    /// The row-wise velocity the interpolation reads is bit-identical to the per-node
+    /// `Fluid::velocity`, in both layouts of the in-place lattice (even and odd step counts),
+    /// with a force field and in f32 storage too.
+    #[test]
+    fn velocity_rows_match_nodes() {
+        use crate::fluid::{Fluid, FluidParams, InitialFlow, Precision};
+        let size = [7, 5, 6];
+        for precision in [Precision::F64, Precision::F32] {
+            let params = FluidParams {
+                precision,
+                ..Default::default()
+            };
+            let mut fl = Fluid::new(size, &params, 0.05, true, InitialFlow::Couette);
+            let ff = fl.force_field_mut().unwrap();
+            for i in 0..7 * 5 * 6 {
+                ff.fx[i] = 1e-4 * (i % 7) as f64;
+                ff.fz[i] = -2e-4 * (i % 5) as f64;
+            }
+            for _ in 0..2 {
+                fl.step();
+                let (mut m, mut u) = (vec![[0.0; 4]; 7], vec![[0.0; 3]; 7]);
+                for k in 0..6 {
+                    for j in 0..5 {
+                        fl.velocity_row(j, k, &mut m, &mut u);
+                        for (i, ui) in u.iter().enumerate() {
+                            let want = fl.velocity(i + 7 * (j + 5 * k));
+                            assert!(want == *ui, "{precision:?} ({i},{j},{k}): {ui:?} vs {want:?}");
+                        }
+                    }
+                }
+            }
         }
     }
 }

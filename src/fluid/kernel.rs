@@ -520,6 +520,38 @@ impl<T: Real> Lattice<T> {
         f
     }
 
+    /// ρ and momentum Σ f c of the nx nodes of row (j, k) (fluid coordinates) in the given
+    /// layout, summed over q in the order of [`Lattice::node`]: the same bits as from `node`,
+    /// without a per-node index computation.
+    pub fn row_moments(&self, j: usize, k: usize, swapped: bool, m: &mut [[f64; 4]]) {
+        let (nx, ny) = (self.nx, self.ny);
+        assert!(m.len() == nx, "row_moments: one slot per node of a row");
+        m.iter_mut().for_each(|v| *v = [0.0; 4]);
+        let kk = k + 1;
+        for q in 0..19 {
+            let c = C[q];
+            let (cf, sh) = ([c[0] as f64, c[1] as f64, c[2] as f64], shift::<T>(q));
+            let (row, dx) = if swapped {
+                // f_q of node x sits in array opp(q) at x − c_q.
+                let jj = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
+                let kq = (kk as isize - c[2] as isize) as usize;
+                (OPP[q] * self.stride + nx * (jj + ny * kq), (nx as isize - c[0] as isize) as usize % nx)
+            } else {
+                (q * self.stride + nx * (j + ny * kk), 0)
+            };
+            let src = &self.buf[self.off + row..self.off + row + nx];
+            // node i reads src[(i + dx) mod nx]: two straight runs
+            let (head, tail) = m.split_at_mut(nx - dx);
+            for (v, f) in head.iter_mut().zip(&src[dx..]).chain(tail.iter_mut().zip(&src[..dx])) {
+                let f = f.get() + sh;
+                v[0] += f;
+                v[1] += f * cf[0];
+                v[2] += f * cf[1];
+                v[3] += f * cf[2];
+            }
+        }
+    }
+
     /// One sweep (collide + stream) without walls; `swapped` is the layout on entry (odd step).
     pub fn sweep(&mut self, swapped: bool, trt: bool, k: &Coefs, force: ForceIn<'_>) {
         let forced = force.field.is_some() || force.body != [0.0; 3];

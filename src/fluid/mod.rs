@@ -437,6 +437,22 @@ impl Fluid {
         self.moments(idx).1
     }
 
+    /// The velocity of [`Fluid::velocity`] (the same bits) at the nx nodes of row (j, k), with
+    /// `scratch` of nx slots: the immersed-boundary interpolation reads it row by row.
+    pub fn velocity_row(&self, j: usize, k: usize, scratch: &mut [[f64; 4]], u: &mut [[f64; 3]]) {
+        let s = self.swapped();
+        with_lat!(&self.store, lat => lat.row_moments(j, k, s, scratch));
+        let at = self.size[0] * (j + self.size[1] * k);
+        for (i, (m, u)) in scratch.iter().zip(u.iter_mut()).enumerate() {
+            let ff = self.force_at(at + i);
+            *u = [
+                (m[1] + 0.5 * ff[0]) / m[0],
+                (m[2] + 0.5 * ff[1]) / m[0],
+                (m[3] + 0.5 * ff[2]) / m[0],
+            ];
+        }
+    }
+
     /// ρ and u of every node (slices of length nx·ny·nz, canonical index), in parallel.
     ///
     /// # Panics

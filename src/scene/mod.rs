@@ -162,8 +162,11 @@ impl World {
         if let Some(c) = self.cells.as_mut() {
             // (4, 5) velocity with the half-force correction, interpolated to the vertices
             let f: &Fluid = fluid;
+            let row = |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+                f.velocity_row(r % size[1], r / size[1], m, u)
+            };
             self.coupler
-                .interpolate(self.kernel, size, &c.x, |i| f.velocity(i), &mut c.u);
+                .interpolate(self.kernel, size, &c.x, row, &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
             for (x, u) in c.x.iter_mut().zip(&c.u) {
