@@ -134,7 +134,11 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
         for r in 0..rows {
             for i in 0..per_row {
                 let x = (i as f64 + 0.25 + 0.5 * (r % 2) as f64) * sx;
-                let z = if layers > 1 { zlo + l as f64 * dz } else { lz / 2.0 };
+                let z = if layers > 1 {
+                    zlo + l as f64 * dz
+                } else {
+                    lz / 2.0
+                };
                 centres.push([x, (r as f64 + 0.5) * sy, z]);
             }
         }
@@ -148,7 +152,12 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
     let n_cells = centres.len() + walls.len();
     let mut x = Vec::with_capacity(n_cells * nv);
     for p in centres.iter().chain(&walls) {
-        x.extend(reference.positions.iter().map(|q| [p[0] + q[0], p[1] + q[1], p[2] + q[2]]));
+        x.extend(
+            reference
+                .positions
+                .iter()
+                .map(|q| [p[0] + q[0], p[1] + q[1], p[2] + q[2]]),
+        );
     }
     let anchors = x[centres.len() * nv..].to_vec();
     let nvt = x.len();

@@ -263,7 +263,14 @@ impl Coupler {
         run(0, true, fx, fy, fz, &mut self.rows);
         if nz > SLAB {
             let (o, r) = (SLAB * layer, SLAB * ny);
-            run(SLAB, false, &mut fx[o..], &mut fy[o..], &mut fz[o..], &mut self.rows[r..]);
+            run(
+                SLAB,
+                false,
+                &mut fx[o..],
+                &mut fy[o..],
+                &mut fz[o..],
+                &mut self.rows[r..],
+            );
         }
     }
 
@@ -377,7 +384,9 @@ mod tests {
             let mut out = vec![[0.0; 3]; 2];
             let mut ib = Coupler::default();
             let mut f = vec![vec![0.0; 8 * 12 * 20]; 3];
-            let [fx, fy, fz] = &mut f[..] else { unreachable!() };
+            let [fx, fy, fz] = &mut f[..] else {
+                unreachable!()
+            };
             ib.spread(k, size, &pos, &[[0.0; 3]; 2], fx, fy, fz);
             ib.interpolate(k, size, &pos, vel, &mut out);
             for (p, u) in pos.iter().zip(&out) {
@@ -420,7 +429,13 @@ mod tests {
         let mut r = crate::membrane::mesh::SplitMix64(7);
         let mut cloud = |m: usize| -> Vec<[f64; 3]> {
             (0..m)
-                .map(|_| [r.next_f64() * 10.0, r.next_f64() * 9.0, r.next_f64() * 23.6 - 0.3])
+                .map(|_| {
+                    [
+                        r.next_f64() * 10.0,
+                        r.next_f64() * 9.0,
+                        r.next_f64() * 23.6 - 0.3,
+                    ]
+                })
                 .collect()
         };
         let (p1, p2, f) = (cloud(400), cloud(300), cloud(400));
@@ -435,11 +450,16 @@ mod tests {
             }
             let mut got = Vec::new();
             for threads in [1, 3] {
-                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
                 let mut ib = Coupler::default();
                 let mut ff = vec![vec![f64::NAN; n]; 3];
                 pool.install(|| {
-                    let [fx, fy, fz] = &mut ff[..] else { unreachable!() };
+                    let [fx, fy, fz] = &mut ff[..] else {
+                        unreachable!()
+                    };
                     ib.spread(k, size, &p1, &f, fx, fy, fz);
                     ib.spread(k, size, &p2, &f[..300], fx, fy, fz);
                 });
@@ -450,7 +470,10 @@ mod tests {
                 }
                 got.push(ff);
             }
-            assert!(got[0] == got[1], "{k:?}: the thread count changed the spread force");
+            assert!(
+                got[0] == got[1],
+                "{k:?}: the thread count changed the spread force"
+            );
         }
     }
 
@@ -480,7 +503,10 @@ mod tests {
                         fl.velocity_row(j, k, &mut m, &mut u);
                         for (i, ui) in u.iter().enumerate() {
                             let want = fl.velocity(i + 7 * (j + 5 * k));
-                            assert!(want == *ui, "{precision:?} ({i},{j},{k}): {ui:?} vs {want:?}");
+                            assert!(
+                                want == *ui,
+                                "{precision:?} ({i},{j},{k}): {ui:?} vs {want:?}"
+                            );
                         }
                     }
                 }

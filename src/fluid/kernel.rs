@@ -535,14 +535,21 @@ impl<T: Real> Lattice<T> {
                 // f_q of node x sits in array opp(q) at x − c_q.
                 let jj = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
                 let kq = (kk as isize - c[2] as isize) as usize;
-                (OPP[q] * self.stride + nx * (jj + ny * kq), (nx as isize - c[0] as isize) as usize % nx)
+                (
+                    OPP[q] * self.stride + nx * (jj + ny * kq),
+                    (nx as isize - c[0] as isize) as usize % nx,
+                )
             } else {
                 (q * self.stride + nx * (j + ny * kk), 0)
             };
             let src = &self.buf[self.off + row..self.off + row + nx];
             // node i reads src[(i + dx) mod nx]: two straight runs
             let (head, tail) = m.split_at_mut(nx - dx);
-            for (v, f) in head.iter_mut().zip(&src[dx..]).chain(tail.iter_mut().zip(&src[..dx])) {
+            for (v, f) in head
+                .iter_mut()
+                .zip(&src[dx..])
+                .chain(tail.iter_mut().zip(&src[..dx]))
+            {
                 let f = f.get() + sh;
                 v[0] += f;
                 v[1] += f * cf[0];

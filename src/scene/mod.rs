@@ -152,8 +152,15 @@ impl World {
             let ff = fluid
                 .force_field_mut()
                 .expect("a scene with cells has a force field");
-            self.coupler
-                .spread(self.kernel, size, &c.x, &c.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
+            self.coupler.spread(
+                self.kernel,
+                size,
+                &c.x,
+                &c.f,
+                &mut ff.fx,
+                &mut ff.fy,
+                &mut ff.fz,
+            );
             lap.add(self.timers.as_mut().map(|t| &mut t.spread));
         }
         // (3) collide with the force and stream, walls included
