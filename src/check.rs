@@ -831,7 +831,7 @@ impl Estimate {
             energy: Vec<f64>,
             anchors: Option<Vec<[f64; 3]>>,
             wall_spring: f64,
-            touched: Vec<usize>,
+            coupler: coupling::Coupler,
             uv: Vec<[f64; 3]>,
             xa: Vec<[f64; 3]>,
             column: Option<Column>,
@@ -882,7 +882,7 @@ impl Estimate {
                 energy: vec![0.0; k],
                 anchors: c.wall_layer.then(|| x.clone()),
                 wall_spring: c.wall_spring,
-                touched: Vec::new(),
+                coupler: coupling::Coupler::default(),
                 uv: vec![[0.0; 3]; x.len()],
                 xa: x.clone(),
                 x,
@@ -925,21 +925,8 @@ impl Estimate {
                 let ff = fluid
                     .force_field_mut()
                     .expect("a fluid with cells has a force field");
-                for &i in &p.touched {
-                    ff.fx[i] = 0.0;
-                    ff.fy[i] = 0.0;
-                    ff.fz[i] = 0.0;
-                }
-                p.touched.clear();
-                coupling::spread(
-                    kernel,
-                    cal,
-                    &p.x,
-                    &p.f,
-                    &mut ff.fx,
-                    &mut ff.fy,
-                    &mut ff.fz,
-                    &mut p.touched,
+                p.coupler.spread(
+                    kernel, cal, &p.x, &p.f, &mut ff.fx, &mut ff.fy, &mut ff.fz,
                 );
                 lap(2, &mut t0, &mut t);
             }
@@ -947,7 +934,10 @@ impl Estimate {
             lap(3, &mut t0, &mut t);
             if let Some(p) = part.as_mut() {
                 let fl = &fluid;
-                coupling::interpolate(kernel, cal, &p.x, |i| fl.velocity(i), &mut p.uv);
+                let row = |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+                    fl.velocity_row(r % cal[1], r / cal[1], m, u)
+                };
+                p.coupler.interpolate(kernel, cal, &p.x, row, &mut p.uv);
                 for (q, v) in p.xa.iter_mut().zip(&p.uv) {
                     for d in 0..3 {
                         q[d] += v[d];

@@ -31,8 +31,6 @@ pub struct Cells {
     pub rest_volume: f64,
     /// Reference area.
     pub rest_area: f64,
-    /// Lattice nodes that received force in the last spreading (cleared before the next).
-    pub touched: Vec<usize>,
     /// Anchors of the wall-layer vertices (one per vertex of the last `wall_cells` cells); they
     /// move with their wall (bottom −U, top +U per step).
     pub anchors: Vec<[f64; 3]>,
@@ -99,7 +97,6 @@ impl Cells {
             rest_volume: ell.volume,
             rest_area: geometry::area(&reference.positions, &reference.triangles),
             reference,
-            touched: Vec::new(),
             anchors: vec![[0.0; 3]; wall_cells * nv],
             wall_spring: c.wall_spring,
             cell_list: (n_cells > 1).then(|| CellList::new(size, contact_range)),

@@ -12,7 +12,7 @@ pub mod stretch;
 use std::time::Instant;
 
 use crate::contact::{self, ContactParams};
-use crate::coupling::{self, Kernel};
+use crate::coupling::{Coupler, Kernel};
 use crate::fluid::{Fluid, InitialFlow};
 use crate::preset::{Override, Plan};
 pub use cells::Cells;
@@ -32,8 +32,10 @@ pub enum SceneError {
 /// Milliseconds spent per stage, accumulated over the steps since the last reset.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct StageTimes {
-    /// Membrane and contact forces.
+    /// Membrane forces.
     pub membrane: f64,
+    /// Wall, cell–cell and anchor forces.
+    pub contact: f64,
     /// Spreading forces to the lattice.
     pub spread: f64,
     /// Collide and stream.
@@ -66,6 +68,8 @@ pub struct World {
     pub strain: f64,
     /// Per-stage timers, when enabled.
     pub timers: Option<StageTimes>,
+    /// Immersed-boundary work kept between steps (slab bins, written rows, node velocities).
+    pub coupler: Coupler,
 }
 
 impl World {
@@ -87,8 +91,8 @@ impl World {
         Ok(World::with_cells(plan, cells))
     }
 
-    /// The world of a plan around cells already built (placed, or to be filled from a
-    /// snapshot): the fluid starts in the developed shear flow when there are cells.
+    /// The world of a plan around cells already built (placed, filled from a snapshot, or set
+    /// on a lattice by `bench step`): the fluid starts in the developed shear flow with cells.
     pub fn with_cells(plan: &Plan, cells: Option<Cells>) -> World {
         let fluid = plan.box_size.map(|size| {
             // A fluid-only scene starts at rest (reaching the steady profile is its test); cells
@@ -112,6 +116,7 @@ impl World {
             step: 0,
             strain: 0.0,
             timers: None,
+            coupler: Coupler::default(),
         }
     }
 
@@ -131,6 +136,7 @@ impl World {
             // (1) membrane and contact forces from the current positions
             c.f.iter_mut().for_each(|f| *f = [0.0; 3]);
             crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
+            lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
             contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);
             if let Some(list) = c.cell_list.as_mut() {
                 // Cell–cell repulsion (only scenes with several cells have a cell list).
@@ -141,25 +147,12 @@ impl World {
                 let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();
                 contact::anchor_forces(c.wall_spring, &c.x[start..], &c.anchors, &mut c.f[start..]);
             }
-            lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
+            lap.add(self.timers.as_mut().map(|t| &mut t.contact));
             // (2) spread them to the lattice
             let ff = fluid
                 .force_field_mut()
                 .expect("a scene with cells has a force field");
-            // Clear only what the last spreading touched: the rest of the field is still zero.
-            // With no record (a new or restored world) clear everything once.
-            if c.touched.is_empty() {
-                ff.fx.fill(0.0);
-                ff.fy.fill(0.0);
-                ff.fz.fill(0.0);
-            }
-            for &i in &c.touched {
-                ff.fx[i] = 0.0;
-                ff.fy[i] = 0.0;
-                ff.fz[i] = 0.0;
-            }
-            c.touched.clear();
-            coupling::spread(
+            self.coupler.spread(
                 self.kernel,
                 size,
                 &c.x,
@@ -167,7 +160,6 @@ impl World {
                 &mut ff.fx,
                 &mut ff.fy,
                 &mut ff.fz,
-                &mut c.touched,
             );
             lap.add(self.timers.as_mut().map(|t| &mut t.spread));
         }
@@ -177,7 +169,11 @@ impl World {
         if let Some(c) = self.cells.as_mut() {
             // (4, 5) velocity with the half-force correction, interpolated to the vertices
             let f: &Fluid = fluid;
-            coupling::interpolate(self.kernel, size, &c.x, |i| f.velocity(i), &mut c.u);
+            let row = |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+                f.velocity_row(r % size[1], r / size[1], m, u)
+            };
+            self.coupler
+                .interpolate(self.kernel, size, &c.x, row, &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
             for (x, u) in c.x.iter_mut().zip(&c.u) {
