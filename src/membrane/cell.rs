@@ -4,10 +4,11 @@
 //! E = E_S + E_B + E_A + E_V (eq. 1 of Krüger, Gross, Raabe & Varnik 2013, with eqs. 2, 4, 5, 6;
 //! each term's energy and source is stated in its own module: `skalak`, `neohookean`, `bending`,
 //! `area`, `volume`). Forces are F_v = −∂E/∂x_v. A first sweep over the triangles caches their
-//! normals and sums A and V (the global penalties need the totals before any force); a second
-//! computes the shear forces and the area and volume gradients together; a sweep over the edges
-//! computes bending from the cached normals. A modulus of 0 removes its term from the work
-//! entirely. `energies` is an independent, plain evaluation of the same energies (libm atan2,
+//! normals and sums A and V (the global penalties need the totals before any force); a sweep
+//! over the edges computes the bending energy and one scalar per edge from the cached normals;
+//! a second triangle sweep computes all forces together (bending acts along each triangle's
+//! normal, so its edges' scalars become three weights per triangle). A modulus of 0 removes its
+//! term from the work entirely. `energies` is an independent, plain evaluation of the same energies (libm atan2,
 //! no caching) that the tests differentiate numerically. `batch_forces` evaluates many cells sharing one
 //! reference mesh in parallel (rayon, one task per cell, each cell writing only its own force
 //! slice), bit-identical for any thread count.
@@ -143,10 +144,12 @@ pub struct CellModel {
     triangles: Vec<[u32; 3]>,
     /// Per triangle, as structure of arrays: D_m⁻¹ entries m00, m01, m11 and A0.
     tri_ref: [Vec<f64>; 4],
+    /// Per triangle [v0, v1, v2]: its edges v0–v1, v0–v2, v1–v2 as indices into `edges`.
+    tri_edges: Vec<[u32; 3]>,
     /// Per edge: [a, b, c, d] with triangles (a, b, c) and (b, a, d).
     edges: Vec<[u32; 4]>,
-    /// Per edge: the two adjacent triangles [tri containing a → b, tri containing b → a].
-    edge_tri: Vec<[u32; 2]>,
+    /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
+    edge_hot: Vec<[u32; 4]>,
     theta_eq: Vec<f64>,
     area0: f64,
     volume0: f64,
@@ -168,6 +171,29 @@ impl CellModel {
             .iter()
             .map(|e| [e.v[0], e.v[1], e.opp[0], e.opp[1]])
             .collect();
+        let edge_hot = reference
+            .edges
+            .iter()
+            .map(|e| [e.v[0], e.v[1], e.tri[0], e.tri[1]])
+            .collect();
+        let index: std::collections::HashMap<(u32, u32), u32> = reference
+            .edges
+            .iter()
+            .enumerate()
+            .map(|(i, e)| ((e.v[0].min(e.v[1]), e.v[0].max(e.v[1])), i as u32))
+            .collect();
+        let edge_of = |a: u32, b: u32| index[&(a.min(b), a.max(b))];
+        let tri_edges = reference
+            .triangles
+            .iter()
+            .map(|t| {
+                [
+                    edge_of(t[0], t[1]),
+                    edge_of(t[0], t[2]),
+                    edge_of(t[1], t[2]),
+                ]
+            })
+            .collect();
         let theta_eq = edges
             .iter()
             .map(|e| {
@@ -184,8 +210,9 @@ impl CellModel {
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
             tri_ref,
+            tri_edges,
             edges,
-            edge_tri: reference.edges.iter().map(|e| e.tri).collect(),
+            edge_hot,
             theta_eq,
             area0: 0.0,
             volume0: 0.0,
@@ -226,7 +253,7 @@ impl CellModel {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         SCRATCH.with(|cell| {
             let mut s = cell.borrow_mut();
-            s.prepare(self.triangles.len());
+            s.prepare(self.triangles.len(), self.edges.len());
             let mut xs = std::mem::take(&mut s.xs);
             load_positions(&mut xs, x);
             let r = self.normal_sweep(&xs, &mut s);
@@ -237,15 +264,16 @@ impl CellModel {
 
     /// Adds the membrane forces F_v = −∂E/∂x_v of the shape `x` into `f` and returns the total
     /// energy. `x` and `f` hold this cell's vertices only. Allocation-free after the first call
-    /// on a thread (a per-thread scratch holds the cached triangle normals).
+    /// on a thread (a per-thread scratch holds the cached normals and edge factors).
     ///
-    /// Work is done in blocks of `BLOCK` triangles or edges: a scalar gather of the vertex
-    /// positions into structure-of-arrays block buffers, a branch-free arithmetic loop over the
-    /// block that the compiler vectorises, and a scatter-add into per-vertex padded
-    /// accumulators, added to `f` at the end. Sweeps: (1) over
-    /// the triangles for the normals N = e1 × e2, the area and the volume; (2) over the
-    /// triangles for shear + area + volume forces (the global tension and pressure now known);
-    /// (3) over the edges for bending, reusing the normals.
+    /// Work is done in blocks of `BLOCK` triangles or edges: a scalar gather into
+    /// structure-of-arrays block buffers, a branch-free arithmetic loop over the block that the
+    /// compiler vectorises, and a scatter. Sweeps: (1) over the triangles for the normals
+    /// N = e1 × e2, the area and the volume; (2) over the edges for the bending energy and one
+    /// scalar per edge, q = 2√3 κ_B (θ − θ^eq)/|e|; (3) over the triangles for all forces at
+    /// once — shear, −tension ∇A, −pressure ∇V (the totals now known) and bending, which acts
+    /// on each triangle's corners along its normal with weights built from the q of its three
+    /// edges (see `force_sweep`) — scatter-added into per-vertex padded accumulators.
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -260,7 +288,7 @@ impl CellModel {
         SCRATCH.with(|cell| {
             let mut scratch = cell.borrow_mut();
             let s = &mut *scratch;
-            s.prepare(self.triangles.len());
+            s.prepare(self.triangles.len(), self.edges.len());
             s.clear_acc(self.n_vertices);
             // A sequential copy of the positions first: the sweeps gather vertices in mesh
             // order, which the hardware prefetcher cannot follow when x is not in cache.
@@ -283,18 +311,16 @@ impl CellModel {
                 energy += p.volume().energy(v, self.volume0);
                 pressure = p.volume().pressure(v, self.volume0);
             }
-            let (t, pr) = (tension, pressure);
-            energy += match p.shear_law {
-                ShearLaw::Skalak => {
-                    self.force_sweep_any(&p.skalak(), shear_on, area_on, vol_on, x, s, t, pr)
-                }
-                ShearLaw::NeoHookean => {
-                    self.force_sweep_any(&p.neo_hookean(), shear_on, area_on, vol_on, x, s, t, pr)
-                }
-            };
             if bend_on {
                 energy += self.bending_sweep(x, s);
             }
+            let on = [shear_on, area_on, vol_on, bend_on];
+            energy += match p.shear_law {
+                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
+                ShearLaw::NeoHookean => {
+                    self.force_sweep_any(&p.neo_hookean(), on, x, s, tension, pressure)
+                }
+            };
             for (fv, a) in f.iter_mut().zip(&s.acc) {
                 *fv = [fv[0] + a.0[0], fv[1] + a.0[1], fv[2] + a.0[2]];
             }
@@ -303,8 +329,9 @@ impl CellModel {
         })
     }
 
-    /// Sweep 1: caches N = e1 × e2 and 1/|N| per triangle and returns (area, volume), the volume
-    /// as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first vertex.
+    /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather) and 1/|N| per triangle and
+    /// returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
+    /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
         let xr = x[0].0;
         let mut acc_a = [0.0; LANES];
@@ -312,6 +339,7 @@ impl CellModel {
         let mut e1 = [[0.0; BLOCK]; 3];
         let mut e2 = [[0.0; BLOCK]; 3];
         let mut y0 = [[0.0; BLOCK]; 3];
+        let mut nb = [[0.0; BLOCK]; 3];
         let mut at = [0.0; BLOCK];
         let mut vt = [0.0; BLOCK];
         for (b, tris) in self.triangles.chunks(BLOCK).enumerate() {
@@ -327,9 +355,6 @@ impl CellModel {
                     y0[k][j] = x0[k] - xr[k];
                 }
             }
-            let nx = &mut s.nx[start..start + n];
-            let ny = &mut s.ny[start..start + n];
-            let nz = &mut s.nz[start..start + n];
             let rn = &mut s.rn[start..start + n];
             for j in 0..n {
                 let a = [e1[0][j], e1[1][j], e1[2][j]];
@@ -337,12 +362,15 @@ impl CellModel {
                 let nv = cross(a, c);
                 let n2 = dot(nv, nv);
                 let r = 1.0 / n2.sqrt();
-                nx[j] = nv[0];
-                ny[j] = nv[1];
-                nz[j] = nv[2];
+                for k in 0..3 {
+                    nb[k][j] = nv[k];
+                }
                 rn[j] = r;
                 at[j] = n2 * r;
                 vt[j] = y0[0][j] * nv[0] + y0[1][j] * nv[1] + y0[2][j] * nv[2];
+            }
+            for (j, o) in s.nrm[start..start + n].iter_mut().enumerate() {
+                *o = Acc([nb[0][j], nb[1][j], nb[2][j], 0.0]);
             }
             lane_sum(&mut acc_a, &at[..n]);
             lane_sum(&mut acc_v, &vt[..n]);
@@ -353,37 +381,92 @@ impl CellModel {
         )
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Sweep 2: the bending energy, and per edge q = 2√3 κ_B (θ − θ^eq)/|e| (formulas in
+    /// `bending`), from the triangle normals cached by sweep 1.
+    fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
+        let kb = 3f64.sqrt() * self.params.kappa_b;
+        let mut acc = [0.0; LANES];
+        let mut ev = [[0.0; BLOCK]; 3];
+        let mut n1 = [[0.0; BLOCK]; 3];
+        let mut n2 = [[0.0; BLOCK]; 3];
+        let mut en = [0.0; BLOCK];
+        for (b, edges) in self.edge_hot.chunks(BLOCK).enumerate() {
+            let n = edges.len();
+            let r = b * BLOCK..b * BLOCK + n;
+            for (j, e) in edges.iter().enumerate() {
+                let xa = x[e[0] as usize].0;
+                let xb = x[e[1] as usize].0;
+                let na = s.nrm[e[2] as usize].0;
+                let nb = s.nrm[e[3] as usize].0;
+                for k in 0..3 {
+                    ev[k][j] = xb[k] - xa[k];
+                    n1[k][j] = na[k];
+                    n2[k][j] = nb[k];
+                }
+            }
+            let th0 = &self.theta_eq[r.clone()];
+            let q = &mut s.q[r];
+            for j in 0..n {
+                let e = [ev[0][j], ev[1][j], ev[2][j]];
+                let a = [n1[0][j], n1[1][j], n1[2][j]];
+                let c = [n2[0][j], n2[1][j], n2[2][j]];
+                let il = 1.0 / dot(e, e).sqrt();
+                let y = dot(cross(a, c), e) * il;
+                let d = wrap_angle(atan2(y, dot(a, c)) - th0[j]);
+                en[j] = kb * d * d;
+                q[j] = 2.0 * kb * d * il;
+            }
+            lane_sum(&mut acc, &en[..n]);
+        }
+        acc.iter().sum()
+    }
+
     fn force_sweep_any<S: StrainEnergy>(
         &self,
         law: &S,
-        shear: bool,
-        area: bool,
-        vol: bool,
+        on: [bool; 4],
         x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
     ) -> f64 {
-        let (t, p) = (tension, pressure);
-        match (shear, area, vol) {
-            (true, true, true) => self.force_sweep::<S, true, true, true>(law, x, s, t, p),
-            (true, true, false) => self.force_sweep::<S, true, true, false>(law, x, s, t, p),
-            (true, false, true) => self.force_sweep::<S, true, false, true>(law, x, s, t, p),
-            (true, false, false) => self.force_sweep::<S, true, false, false>(law, x, s, t, p),
-            (false, true, true) => self.force_sweep::<S, false, true, true>(law, x, s, t, p),
-            (false, true, false) => self.force_sweep::<S, false, true, false>(law, x, s, t, p),
-            (false, false, true) => self.force_sweep::<S, false, false, true>(law, x, s, t, p),
-            (false, false, false) => 0.0,
+        macro_rules! sweep {
+            ($($sh:literal $ar:literal $vo:literal $be:literal),*) => {
+                match on {
+                    $([$sh, $ar, $vo, $be] => {
+                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, x, s, tension, pressure)
+                    })*
+                    _ => 0.0,
+                }
+            };
         }
+        sweep!(
+            true true true true, true true true false, true true false true,
+            true true false false, true false true true, true false true false,
+            true false false true, true false false false, false true true true,
+            false true true false, false true false true, false true false false,
+            false false true true, false false true false, false false false true
+        )
     }
 
-    /// Sweep 2: shear forces (returning the shear energy), −tension ∇A (∇_1 A_t = ½ e2 × n̂,
-    /// ∇_2 A_t = −½ e1 × n̂, ∇_0 = −∇_1 − ∇_2) and −pressure ∇V (∇_v V = Σ_t∋v N_t/6 on a
-    /// closed surface: Σ_t∋v y_b × y_c = Σ_t∋v N_t + y_v × Σ_ring (y_c − y_b), and the ring sum
-    /// telescopes to 0).
+    /// Sweep 3: all forces of each triangle, returning the shear energy.
+    ///
+    /// Shear from `shear`; −tension ∇A with ∇_1 A_t = ½ e2 × n̂, ∇_2 A_t = −½ e1 × n̂,
+    /// ∇_0 = −∇_1 − ∇_2; −pressure ∇V with ∇_v V = Σ_t∋v N_t/6 on a closed surface
+    /// (Σ_t∋v y_b × y_c = Σ_t∋v N_t + y_v × Σ_ring (y_c − y_b), and the ring sum telescopes to 0).
+    /// Bending: by `bending`, the force of edge i → j with opposite vertex k in this triangle is
+    /// 2√3 κ_B (θ − θ^eq) |e| N/|N|² times (−(1 − s), −s, 1) on (i, j, k), s = (x_k − x_i)·e/|e|²:
+    /// with q = 2√3 κ_B (θ − θ^eq)/|e| that is q N/|N|² times (−(x_j − x_i)·(x_j − x_k),
+    /// −(x_k − x_i)·(x_j − x_i), |e|²), dot products of the metric g11 = e1·e1, g12 = e1·e2,
+    /// g22 = e2·e2 of the triangle. The three edges' weights are summed per corner.
     #[inline(always)]
-    fn force_sweep<S: StrainEnergy, const SHEAR: bool, const AREA: bool, const VOL: bool>(
+    fn force_sweep<
+        S: StrainEnergy,
+        const SHEAR: bool,
+        const AREA: bool,
+        const VOL: bool,
+        const BEND: bool,
+    >(
         &self,
         law: &S,
         x: &[Acc],
@@ -394,6 +477,7 @@ impl CellModel {
         let mut acc = [0.0; LANES];
         let mut e1 = [[0.0; BLOCK]; 3];
         let mut e2 = [[0.0; BLOCK]; 3];
+        let mut qe = [[0.0; BLOCK]; 3];
         let mut f0 = [[0.0; BLOCK]; 3];
         let mut f1 = [[0.0; BLOCK]; 3];
         let mut f2 = [[0.0; BLOCK]; 3];
@@ -401,8 +485,13 @@ impl CellModel {
         let ht = 0.5 * tension;
         let p6 = pressure / 6.0;
         let [m00, m01, m11, a0] = &self.tri_ref;
-        for (b, tris) in self.triangles.chunks(BLOCK).enumerate() {
-            let n = tris.len().min(BLOCK);
+        for (b, (tris, tedges)) in self
+            .triangles
+            .chunks(BLOCK)
+            .zip(self.tri_edges.chunks(BLOCK))
+            .enumerate()
+        {
+            let n = tris.len();
             let r = b * BLOCK..b * BLOCK + n;
             for (j, t) in tris.iter().enumerate() {
                 let x0 = x[t[0] as usize].0;
@@ -413,18 +502,20 @@ impl CellModel {
                     e2[k][j] = x2[k] - x0[k];
                 }
             }
+            if BEND {
+                for (j, te) in tedges.iter().enumerate() {
+                    for k in 0..3 {
+                        qe[k][j] = s.q[te[k] as usize];
+                    }
+                }
+            }
             let (m00, m01, m11, a0) = (
                 &m00[r.clone()],
                 &m01[r.clone()],
                 &m11[r.clone()],
                 &a0[r.clone()],
             );
-            let (nx, ny, nz, rn) = (
-                &s.nx[r.clone()],
-                &s.ny[r.clone()],
-                &s.nz[r.clone()],
-                &s.rn[r],
-            );
+            let rn = &s.rn[r];
             for j in 0..n {
                 let a = [e1[0][j], e1[1][j], e1[2][j]];
                 let c = [e2[0][j], e2[1][j], e2[2][j]];
@@ -439,7 +530,7 @@ impl CellModel {
                     g2 = q2;
                     g0 = [-(q1[0] + q2[0]), -(q1[1] + q2[1]), -(q1[2] + q2[2])];
                 }
-                let nv = [nx[j], ny[j], nz[j]];
+                let nv = cross(a, c);
                 if AREA {
                     let h = ht * rn[j];
                     let a1 = scale(cross(c, nv), -h);
@@ -453,6 +544,18 @@ impl CellModel {
                     g0 = sub(g0, pv);
                     g1 = sub(g1, pv);
                     g2 = sub(g2, pv);
+                }
+                if BEND {
+                    let (g11, g12, g22) = (dot(a, a), dot(a, c), dot(c, c));
+                    let (q01, q02, q12) = (qe[0][j], qe[1][j], qe[2][j]);
+                    let (h1, h2) = (g11 - g12, g22 - g12);
+                    let b0 = -q01 * h1 - q02 * h2 + q12 * (h1 + h2);
+                    let b1 = -q01 * g12 + q02 * g22 - q12 * h2;
+                    let b2 = q01 * g11 - q02 * g12 - q12 * h1;
+                    let r2 = rn[j] * rn[j];
+                    g0 = add(g0, scale(nv, b0 * r2));
+                    g1 = add(g1, scale(nv, b1 * r2));
+                    g2 = add(g2, scale(nv, b2 * r2));
                 }
                 for k in 0..3 {
                     f0[k][j] = g0[k];
@@ -468,90 +571,6 @@ impl CellModel {
                 acc_v[t[0] as usize].add([f0[0][j], f0[1][j], f0[2][j], 0.0]);
                 acc_v[t[1] as usize].add([f1[0][j], f1[1][j], f1[2][j], 0.0]);
                 acc_v[t[2] as usize].add([f2[0][j], f2[1][j], f2[2][j], 0.0]);
-            }
-        }
-        acc.iter().sum()
-    }
-
-    /// Sweep 3: bending forces, returning the bending energy (formulas in `bending`), from the
-    /// triangle normals N and 1/|N| cached by sweep 1.
-    fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
-        let kb = 3f64.sqrt() * self.params.kappa_b;
-        let mut acc = [0.0; LANES];
-        let mut ev = [[0.0; BLOCK]; 3];
-        let mut u = [[0.0; BLOCK]; 3];
-        let mut v = [[0.0; BLOCK]; 3];
-        let mut n1 = [[0.0; BLOCK]; 4];
-        let mut n2 = [[0.0; BLOCK]; 4];
-        let mut ga = [[0.0; BLOCK]; 3];
-        let mut gb = [[0.0; BLOCK]; 3];
-        let mut gc = [[0.0; BLOCK]; 3];
-        let mut gd = [[0.0; BLOCK]; 3];
-        let mut en = [0.0; BLOCK];
-        for (b, (edges, tris)) in self
-            .edges
-            .chunks(BLOCK)
-            .zip(self.edge_tri.chunks(BLOCK))
-            .enumerate()
-        {
-            let n = edges.len().min(BLOCK);
-            let th0 = &self.theta_eq[b * BLOCK..b * BLOCK + n];
-            for (j, (e, et)) in edges.iter().zip(tris).enumerate() {
-                let xa = x[e[0] as usize].0;
-                let xb = x[e[1] as usize].0;
-                let xc = x[e[2] as usize].0;
-                let xd = x[e[3] as usize].0;
-                for k in 0..3 {
-                    ev[k][j] = xb[k] - xa[k];
-                    u[k][j] = xc[k] - xa[k];
-                    v[k][j] = xd[k] - xa[k];
-                }
-                let (t1, t2) = (et[0] as usize, et[1] as usize);
-                n1[0][j] = s.nx[t1];
-                n1[1][j] = s.ny[t1];
-                n1[2][j] = s.nz[t1];
-                n1[3][j] = s.rn[t1];
-                n2[0][j] = s.nx[t2];
-                n2[1][j] = s.ny[t2];
-                n2[2][j] = s.nz[t2];
-                n2[3][j] = s.rn[t2];
-            }
-            for j in 0..n {
-                let e = [ev[0][j], ev[1][j], ev[2][j]];
-                let uu = [u[0][j], u[1][j], u[2][j]];
-                let vv = [v[0][j], v[1][j], v[2][j]];
-                let a = [n1[0][j], n1[1][j], n1[2][j]];
-                let c = [n2[0][j], n2[1][j], n2[2][j]];
-                let l2 = dot(e, e);
-                let l = l2.sqrt();
-                let il = 1.0 / l;
-                let il2 = il * il;
-                let y = dot(cross(a, c), e) * il;
-                let d = wrap_angle(atan2(y, dot(a, c)) - th0[j]);
-                en[j] = kb * d * d;
-                // force = −2 κ √3 d ∇θ; ∇_c θ = −N1 l/|N1|², ∇_d θ = −N2 l/|N2|².
-                let w = 2.0 * kb * d * l;
-                let w1 = w * n1[3][j] * n1[3][j];
-                let w2 = w * n2[3][j] * n2[3][j];
-                let fc = scale(a, w1);
-                let fd = scale(c, w2);
-                let s1 = dot(uu, e) * il2;
-                let s2 = dot(vv, e) * il2;
-                for k in 0..3 {
-                    let fb = -s1 * fc[k] - s2 * fd[k];
-                    gb[k][j] = fb;
-                    ga[k][j] = -fc[k] - fd[k] - fb;
-                    gc[k][j] = fc[k];
-                    gd[k][j] = fd[k];
-                }
-            }
-            lane_sum(&mut acc, &en[..n]);
-            let acc_v = &mut s.acc[..];
-            for (j, e) in edges.iter().enumerate() {
-                acc_v[e[0] as usize].add([ga[0][j], ga[1][j], ga[2][j], 0.0]);
-                acc_v[e[1] as usize].add([gb[0][j], gb[1][j], gb[2][j], 0.0]);
-                acc_v[e[2] as usize].add([gc[0][j], gc[1][j], gc[2][j], 0.0]);
-                acc_v[e[3] as usize].add([gd[0][j], gd[1][j], gd[2][j], 0.0]);
             }
         }
         acc.iter().sum()
@@ -628,11 +647,12 @@ fn lane_sum(acc: &mut [f64; LANES], v: &[f64]) {
 /// Per-thread work arrays of `CellModel::forces`, grown on demand and then reused.
 #[derive(Default)]
 struct Scratch {
-    /// Per triangle: N = e1 × e2 (components) and 1/|N|.
-    nx: Vec<f64>,
-    ny: Vec<f64>,
-    nz: Vec<f64>,
+    /// Per triangle: N = e1 × e2, padded to 32 bytes (the edge sweep gathers two per edge).
+    nrm: Vec<Acc>,
+    /// Per triangle: 1/|N|.
     rn: Vec<f64>,
+    /// Per edge: q = 2√3 κ_B (θ − θ^eq)/|e|.
+    q: Vec<f64>,
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
     /// full-width load and store (mixed 8/16-byte accesses to [f64; 3] stalled store forwarding).
     acc: Vec<Acc>,
@@ -661,11 +681,13 @@ impl Acc {
 }
 
 impl Scratch {
-    fn prepare(&mut self, nt: usize) {
-        if self.nx.len() < nt {
-            for v in [&mut self.nx, &mut self.ny, &mut self.nz, &mut self.rn] {
-                v.resize(nt, 0.0);
-            }
+    fn prepare(&mut self, nt: usize, ne: usize) {
+        if self.rn.len() < nt {
+            self.rn.resize(nt, 0.0);
+            self.nrm.resize(nt, Acc::default());
+        }
+        if self.q.len() < ne {
+            self.q.resize(ne, 0.0);
         }
     }
     fn clear_acc(&mut self, nv: usize) {
