@@ -295,12 +295,8 @@ impl CellModel {
             let mut xs = std::mem::take(&mut s.xs);
             load_positions(&mut xs, x);
             let x = &xs[..];
-            // Normals (and the totals A, V) are needed by the area, volume and bending terms.
-            let (a, v) = if area_on || vol_on || bend_on {
-                self.normal_sweep(x, s)
-            } else {
-                (0.0, 0.0)
-            };
+            // Edge vectors and normals for all terms, the totals A and V for the penalties.
+            let (a, v) = self.normal_sweep(x, s);
             let mut energy = 0.0;
             let (mut tension, mut pressure) = (0.0, 0.0);
             if area_on {
@@ -316,9 +312,9 @@ impl CellModel {
             }
             let on = [shear_on, area_on, vol_on, bend_on];
             energy += match p.shear_law {
-                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
+                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, s, tension, pressure),
                 ShearLaw::NeoHookean => {
-                    self.force_sweep_any(&p.neo_hookean(), on, x, s, tension, pressure)
+                    self.force_sweep_any(&p.neo_hookean(), on, s, tension, pressure)
                 }
             };
             for (fv, a) in f.iter_mut().zip(&s.acc) {
@@ -336,8 +332,6 @@ impl CellModel {
         let xr = x[0].0;
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
-        let mut e1 = [[0.0; BLOCK]; 3];
-        let mut e2 = [[0.0; BLOCK]; 3];
         let mut y0 = [[0.0; BLOCK]; 3];
         let mut nb = [[0.0; BLOCK]; 3];
         let mut at = [0.0; BLOCK];
@@ -345,20 +339,25 @@ impl CellModel {
         for (b, tris) in self.triangles.chunks(BLOCK).enumerate() {
             let n = tris.len();
             let start = b * BLOCK;
+            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors(&mut s.e12, start..start + n);
             for (j, t) in tris.iter().enumerate() {
                 let x0 = x[t[0] as usize].0;
                 let x1 = x[t[1] as usize].0;
                 let x2 = x[t[2] as usize].0;
+                e1x[j] = x1[0] - x0[0];
+                e1y[j] = x1[1] - x0[1];
+                e1z[j] = x1[2] - x0[2];
+                e2x[j] = x2[0] - x0[0];
+                e2y[j] = x2[1] - x0[1];
+                e2z[j] = x2[2] - x0[2];
                 for k in 0..3 {
-                    e1[k][j] = x1[k] - x0[k];
-                    e2[k][j] = x2[k] - x0[k];
                     y0[k][j] = x0[k] - xr[k];
                 }
             }
             let rn = &mut s.rn[start..start + n];
             for j in 0..n {
-                let a = [e1[0][j], e1[1][j], e1[2][j]];
-                let c = [e2[0][j], e2[1][j], e2[2][j]];
+                let a = [e1x[j], e1y[j], e1z[j]];
+                let c = [e2x[j], e2y[j], e2z[j]];
                 let nv = cross(a, c);
                 let n2 = dot(nv, nv);
                 let r = 1.0 / n2.sqrt();
@@ -425,7 +424,6 @@ impl CellModel {
         &self,
         law: &S,
         on: [bool; 4],
-        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
@@ -434,7 +432,7 @@ impl CellModel {
             ($($sh:literal $ar:literal $vo:literal $be:literal),*) => {
                 match on {
                     $([$sh, $ar, $vo, $be] => {
-                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, x, s, tension, pressure)
+                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, s, tension, pressure)
                     })*
                     _ => 0.0,
                 }
@@ -469,14 +467,11 @@ impl CellModel {
     >(
         &self,
         law: &S,
-        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
     ) -> f64 {
         let mut acc = [0.0; LANES];
-        let mut e1 = [[0.0; BLOCK]; 3];
-        let mut e2 = [[0.0; BLOCK]; 3];
         let mut qe = [[0.0; BLOCK]; 3];
         let mut f0 = [[0.0; BLOCK]; 3];
         let mut f1 = [[0.0; BLOCK]; 3];
@@ -493,15 +488,6 @@ impl CellModel {
         {
             let n = tris.len();
             let r = b * BLOCK..b * BLOCK + n;
-            for (j, t) in tris.iter().enumerate() {
-                let x0 = x[t[0] as usize].0;
-                let x1 = x[t[1] as usize].0;
-                let x2 = x[t[2] as usize].0;
-                for k in 0..3 {
-                    e1[k][j] = x1[k] - x0[k];
-                    e2[k][j] = x2[k] - x0[k];
-                }
-            }
             if BEND {
                 for (j, te) in tedges.iter().enumerate() {
                     for k in 0..3 {
@@ -515,10 +501,11 @@ impl CellModel {
                 &m11[r.clone()],
                 &a0[r.clone()],
             );
-            let rn = &s.rn[r];
+            let rn = &s.rn[r.clone()];
+            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors_ref(&s.e12, r);
             for j in 0..n {
-                let a = [e1[0][j], e1[1][j], e1[2][j]];
-                let c = [e2[0][j], e2[1][j], e2[2][j]];
+                let a = [e1x[j], e1y[j], e1z[j]];
+                let c = [e2x[j], e2y[j], e2z[j]];
                 let mut g0 = [0.0; 3];
                 let mut g1 = [0.0; 3];
                 let mut g2 = [0.0; 3];
@@ -651,6 +638,9 @@ struct Scratch {
     nrm: Vec<Acc>,
     /// Per triangle: 1/|N|.
     rn: Vec<f64>,
+    /// Per triangle: the edge vectors e1 = x1 − x0, e2 = x2 − x0 by component (x, y, z of e1,
+    /// then of e2), written by the normal sweep and read in order by the force sweep.
+    e12: [Vec<f64>; 6],
     /// Per edge: q = 2√3 κ_B (θ − θ^eq)/|e|.
     q: Vec<f64>,
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
@@ -680,10 +670,25 @@ impl Acc {
     }
 }
 
+/// The edge-vector components of triangles `r`, writable.
+fn edge_vectors(e12: &mut [Vec<f64>; 6], r: std::ops::Range<usize>) -> [&mut [f64]; 6] {
+    let [a, b, c, d, e, f] = e12;
+    [a, b, c, d, e, f].map(|v| &mut v[r.clone()])
+}
+
+/// The edge-vector components of triangles `r`.
+fn edge_vectors_ref(e12: &[Vec<f64>; 6], r: std::ops::Range<usize>) -> [&[f64]; 6] {
+    let [a, b, c, d, e, f] = e12;
+    [a, b, c, d, e, f].map(|v| &v[r.clone()])
+}
+
 impl Scratch {
     fn prepare(&mut self, nt: usize, ne: usize) {
         if self.rn.len() < nt {
             self.rn.resize(nt, 0.0);
+            for v in &mut self.e12 {
+                v.resize(nt, 0.0);
+            }
             self.nrm.resize(nt, Acc::default());
         }
         if self.q.len() < ne {
