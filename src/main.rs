@@ -294,6 +294,8 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         println!("membrane forces of {} cells x {} vertices (Skalak + bending + area + volume)", m.cells, m.vertices_per_cell);
                         println!("  1 thread : {:8.2} ms per evaluation, {:.3e} vertex forces/s", m.ms_per_eval_1t, m.vertex_forces_per_s_1t);
                         println!("  {} threads: {:8.2} ms per evaluation, {:.3e} vertex forces/s", m.threads, m.ms_per_eval, m.vertex_forces_per_s);
+                        let t = &m.terms_us_per_cell;
+                        println!("  us per cell, 1 thread: batch {:.2}; one cell alone {:.2} = Skalak {:.2}, bending {:.2}, area+volume {:.2} each alone", m.us_per_cell_1t, t.all, t.skalak, t.bending, t.area_volume);
                         println!("  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS)", r.fluid_ms_per_step, r.fluid_mlups);
                         println!("  membrane / fluid = {:.2} (goal <= 1)", r.ratio);
                     }

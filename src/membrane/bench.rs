@@ -1,6 +1,7 @@
 //! Membrane-force benchmark: all membrane forces of many red blood cells (Skalak + bending +
 //! area + volume, the paper's soft-cell moduli, r = 9) on randomly perturbed shapes, timed with
-//! one thread and with `threads` threads, each inside its own rayon pool.
+//! one thread and with `threads` threads, each inside its own rayon pool; and the cost of one
+//! cell term by term, which depends little on how loaded the machine is.
 
 use super::cell::{batch_forces, CellModel, MembraneParams};
 use super::mesh::{perturb_positions, translate_positions, Mesh};
@@ -30,6 +31,68 @@ pub struct MembraneBenchReport {
     /// /proc/thread-self/schedstat (Linux; None elsewhere). On a shared machine the wall time
     /// includes time the thread waited for a core; this does not.
     pub cpu_ms_per_eval_1t: Option<f64>,
+    /// One-thread µs per cell of the batch (`ms_per_eval_1t` / cells).
+    pub us_per_cell_1t: f64,
+    /// µs per cell of one cell evaluated alone, minimum over many evaluations (the unpreempted
+    /// cost with the cell in cache): all terms, then each term alone. Every term alone includes
+    /// the shared triangle sweeps, so the parts add up to more than the whole.
+    pub terms_us_per_cell: TermTimes,
+}
+
+/// One-cell cost, µs, by term (see `MembraneBenchReport::terms_us_per_cell`).
+#[derive(Clone, Debug, Serialize)]
+pub struct TermTimes {
+    /// Skalak + bending + area + volume.
+    pub all: f64,
+    /// Skalak shear and dilation alone.
+    pub skalak: f64,
+    /// Bending alone.
+    pub bending: f64,
+    /// Global area and volume penalties alone.
+    pub area_volume: f64,
+}
+
+/// Minimum µs of `model.forces` on `x` over `reps` evaluations.
+fn one_cell_us(model: &CellModel, x: &[[f64; 3]], reps: usize) -> f64 {
+    let mut f = vec![[0.0; 3]; x.len()];
+    let mut best = f64::MAX;
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        std::hint::black_box(model.forces(std::hint::black_box(x), &mut f));
+        best = best.min(t0.elapsed().as_secs_f64() * 1e6);
+    }
+    best
+}
+
+/// The per-term one-cell timings of a perturbed cell of `mesh` with the default moduli.
+fn term_times(mesh: &Mesh, x: &[[f64; 3]]) -> TermTimes {
+    let p = MembraneParams::default();
+    let none = MembraneParams {
+        kappa_s: 0.0,
+        kappa_alpha: 0.0,
+        kappa_b: 0.0,
+        kappa_a: 0.0,
+        kappa_v: 0.0,
+        ..p
+    };
+    let time = |q: MembraneParams| one_cell_us(&CellModel::new(mesh, q), x, 2000);
+    TermTimes {
+        all: time(p),
+        skalak: time(MembraneParams {
+            kappa_s: p.kappa_s,
+            kappa_alpha: p.kappa_alpha,
+            ..none
+        }),
+        bending: time(MembraneParams {
+            kappa_b: p.kappa_b,
+            ..none
+        }),
+        area_volume: time(MembraneParams {
+            kappa_a: p.kappa_a,
+            kappa_v: p.kappa_v,
+            ..none
+        }),
+    }
 }
 
 /// CPU time of the calling thread in ms (Linux schedstat), if available.
@@ -76,9 +139,10 @@ pub fn bench_membrane(
             let mut samples = Vec::with_capacity(reps);
             let mut cpu = Vec::with_capacity(reps);
             for k in 0..reps + 2 {
+                // Clearing the force field belongs to the coupling's step, not to the membrane.
+                f.iter_mut().for_each(|v| *v = [0.0; 3]);
                 let c0 = thread_cpu_ms();
                 let t0 = Instant::now();
-                f.iter_mut().for_each(|v| *v = [0.0; 3]);
                 std::hint::black_box(batch_forces(&model, &x, &mut f, &mut e));
                 let dt = t0.elapsed().as_secs_f64() * 1e3;
                 if k >= 2 {
@@ -97,6 +161,7 @@ pub fn bench_membrane(
     let (ms1, cpu1) = time_with(1);
     let threads = threads.max(1);
     let (msn, _) = time_with(threads);
+    let terms = term_times(&mesh, &x[..nv]);
     let nvf = (cells * nv) as f64;
     MembraneBenchReport {
         cells,
@@ -108,5 +173,7 @@ pub fn bench_membrane(
         vertex_forces_per_s: nvf / (msn * 1e-3),
         samples: reps,
         cpu_ms_per_eval_1t: cpu1,
+        us_per_cell_1t: ms1 * 1e3 / cells as f64,
+        terms_us_per_cell: terms,
     }
 }

@@ -55,6 +55,13 @@ impl BendingParams {
 /// (S. L. Moshier, Cephes Math Library, atan.c; peak relative error 2.2e-16 there).
 #[inline(always)]
 pub fn atan2(y: f64, x: f64) -> f64 {
+    atan2_inv(y, x, 1.0).0
+}
+
+/// `atan2(y, x)` and 1/`s` for an `s` > 0 from the one division atan2 needs anyway (the
+/// bending sweep wants 1/|e| beside each angle; divisions bound its throughput).
+#[inline(always)]
+pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
     const MOREBITS: f64 = 6.123_233_995_736_766e-17;
     let ax = x.abs();
@@ -65,8 +72,10 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     // Written as selects, not branches, so that loops over arrays of angles vectorise and the
     // random signs of bending angles cost no mispredictions. atan2(±0, ±0) gives ±0 or ±π.
     let den = if den == 0.0 { 1.0 } else { den };
-    // t = num/den and zb = (num − den)/(num + den) from one reciprocal (divisions dominate).
-    let rcp = 1.0 / (den * (num + den));
+    // t = num/den, zb = (num − den)/(num + den) and 1/s from one reciprocal (divisions dominate).
+    let dd = den * (num + den);
+    let rs = 1.0 / (dd * s);
+    let rcp = rs * s;
     let t = num * (num + den) * rcp;
     let big = t > 0.66;
     let zb = (num - den) * den * rcp;
@@ -88,7 +97,7 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     let r = base + (z + z * (z2 * p / q));
     let r = if swap { FRAC_PI_2 + MOREBITS - r } else { r };
     let r = if x < 0.0 { PI + 2.0 * MOREBITS - r } else { r };
-    r.copysign(y)
+    (r.copysign(y), rs * dd)
 }
 
 /// Wraps an angle difference into (−π, π].

@@ -14,7 +14,7 @@
 //! slice), bit-identical for any thread count.
 
 use super::area::AreaParams;
-use super::bending::{atan2, dihedral_angle, wrap_angle, BendingParams};
+use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams};
 use super::mesh::{add, cross, dot, scale, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
 use super::shear::{triangle_forces, triangle_reference, StrainEnergy, TriangleRef};
@@ -409,9 +409,10 @@ impl CellModel {
                 let e = [ev[0][j], ev[1][j], ev[2][j]];
                 let a = [n1[0][j], n1[1][j], n1[2][j]];
                 let c = [n2[0][j], n2[1][j], n2[2][j]];
-                let il = 1.0 / dot(e, e).sqrt();
-                let y = dot(cross(a, c), e) * il;
-                let d = wrap_angle(atan2(y, dot(a, c)) - th0[j]);
+                // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
+                let l = dot(e, e).sqrt();
+                let (th, il) = atan2_inv(dot(cross(a, c), e), dot(a, c) * l, l);
+                let d = wrap_angle(th - th0[j]);
                 en[j] = kb * d * d;
                 q[j] = 2.0 * kb * d * il;
             }
