@@ -81,16 +81,7 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
     let reference = reference_mesh(c);
     let nv = reference.positions.len();
     let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
-    let radius_xy = reference
-        .positions
-        .iter()
-        .map(|p| (p[0] * p[0] + p[1] * p[1]).sqrt())
-        .fold(0.0, f64::max);
-    let half_t = reference
-        .positions
-        .iter()
-        .map(|p| p[2].abs())
-        .fold(0.0, f64::max);
+    let (radius_xy, half_t, _) = crate::scene::placement::extent(&reference.positions);
     let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);
     let n_free = crate::scene::placement::cell_count(c, size, ell.volume);
     // Wall layers as the packer builds them: a square grid `gap` off each wall.

@@ -925,9 +925,8 @@ impl Estimate {
                 let ff = fluid
                     .force_field_mut()
                     .expect("a fluid with cells has a force field");
-                p.coupler.spread(
-                    kernel, cal, &p.x, &p.f, &mut ff.fx, &mut ff.fy, &mut ff.fz,
-                );
+                p.coupler
+                    .spread(kernel, cal, &p.x, &p.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
                 lap(2, &mut t0, &mut t);
             }
             fluid.step();

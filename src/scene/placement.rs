@@ -40,6 +40,21 @@ pub const HT_TOTAL_MAX: f64 = 0.72;
 /// spacings).
 pub const MIN_DISTANCE: f64 = 0.3;
 
+/// Extent of a reference shape centred at the origin: (in-plane radius, half-thickness in z,
+/// bounding radius).
+pub fn extent(positions: &[[f64; 3]]) -> (f64, f64, f64) {
+    positions
+        .iter()
+        .fold((0.0f64, 0.0f64, 0.0f64), |(r, h, b), p| {
+            let rr = p[0] * p[0] + p[1] * p[1];
+            (
+                r.max(rr.sqrt()),
+                h.max(p[2].abs()),
+                b.max((rr + p[2] * p[2]).sqrt()),
+            )
+        })
+}
+
 /// What the packer reached.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlacementReport {
@@ -204,22 +219,7 @@ pub fn pack(
     let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);
     let vbox = lx * ly * lz;
     let range = contact_params.range;
-    // Extent of the reference shape: in-plane radius, half-thickness, bounding radius.
-    let radius_xy = reference
-        .positions
-        .iter()
-        .map(|p| (p[0] * p[0] + p[1] * p[1]).sqrt())
-        .fold(0.0, f64::max);
-    let half_t = reference
-        .positions
-        .iter()
-        .map(|p| p[2].abs())
-        .fold(0.0, f64::max);
-    let bound = reference
-        .positions
-        .iter()
-        .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
-        .fold(0.0, f64::max);
+    let (radius_xy, half_t, bound) = extent(&reference.positions);
     let n_free = cell_count(c, size, v0);
     if n_free == 0 && !c.wall_layer {
         return Err(
