@@ -5,6 +5,8 @@
 //! spread → collide and stream → velocity → interpolate → advect → health → observables.
 //! [`fluid`] and [`membrane`] never see each other; only the coupling sees both.
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how parameter checks reject NaN along with out-of-range values: keep it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod bench;
 pub mod check;

@@ -248,7 +248,7 @@ impl CellObserver {
 
     /// Updates the angle tracks; call after every step (it looks only every `look_every`).
     pub fn look(&mut self, world: &World, cells: &Cells, force: bool) {
-        if !force && world.step % self.look_every != 0 {
+        if !force && !world.step.is_multiple_of(self.look_every) {
             return;
         }
         let dt = (world.step - self.last_look_step) as f64;
@@ -310,8 +310,8 @@ impl CellObserver {
         }
         for c in 0..cells.free_cells() {
             let s = shape(cells, c);
-            for k in 0..3 {
-                axes[k] += s.semi_axes[k] / n;
+            for (a, sa) in axes.iter_mut().zip(s.semi_axes) {
+                *a += sa / n;
             }
             vdrift = vdrift.max((s.volume - self.rest_volume).abs() / self.rest_volume);
             self.area_drift_max = self
@@ -561,6 +561,30 @@ impl CellObserver {
     }
 }
 
+/// The cross-section of a closed mesh with the plane y = `y0`, as (x, z) segments: what the
+/// paper's Fig. 5 draws, and what the TUI shows.
+pub fn cross_section(x: &[[f64; 3]], triangles: &[[u32; 3]], y0: f64) -> Vec<[[f64; 2]; 2]> {
+    let mut segs = Vec::new();
+    for t in triangles {
+        let p = [x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]];
+        let mut pts = [[0.0; 2]; 2];
+        let mut n = 0;
+        for e in 0..3 {
+            let (a, b) = (p[e], p[(e + 1) % 3]);
+            let (da, db) = (a[1] - y0, b[1] - y0);
+            if (da < 0.0) != (db < 0.0) && n < 2 {
+                let s = da / (da - db);
+                pts[n] = [a[0] + s * (b[0] - a[0]), a[2] + s * (b[2] - a[2])];
+                n += 1;
+            }
+        }
+        if n == 2 {
+            segs.push(pts);
+        }
+    }
+    segs
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -587,28 +611,4 @@ mod tests {
             / 3.0;
         assert!(order_parameter(&iso).0.abs() < 1e-14);
     }
-}
-
-/// The cross-section of a closed mesh with the plane y = `y0`, as (x, z) segments: what the
-/// paper's Fig. 5 draws, and what the TUI shows.
-pub fn cross_section(x: &[[f64; 3]], triangles: &[[u32; 3]], y0: f64) -> Vec<[[f64; 2]; 2]> {
-    let mut segs = Vec::new();
-    for t in triangles {
-        let p = [x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]];
-        let mut pts = [[0.0; 2]; 2];
-        let mut n = 0;
-        for e in 0..3 {
-            let (a, b) = (p[e], p[(e + 1) % 3]);
-            let (da, db) = (a[1] - y0, b[1] - y0);
-            if (da < 0.0) != (db < 0.0) && n < 2 {
-                let s = da / (da - db);
-                pts[n] = [a[0] + s * (b[0] - a[0]), a[2] + s * (b[2] - a[2])];
-                n += 1;
-            }
-        }
-        if n == 2 {
-            segs.push(pts);
-        }
-    }
-    segs
 }

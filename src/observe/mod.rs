@@ -114,7 +114,10 @@ impl Observer {
         if let (Some(co), Some(c)) = (self.cells.as_mut(), world.cells.as_ref()) {
             co.look(world, c, false);
         }
-        (world.step % world.plan.run.sample_every.max(1) == 0).then(|| self.sample(world))
+        world
+            .step
+            .is_multiple_of(world.plan.run.sample_every.max(1))
+            .then(|| self.sample(world))
     }
 
     /// Restarts the running averages (after a live change); samples are kept.
