@@ -166,10 +166,7 @@ impl CellGeometry {
         use crate::membrane::geometry;
         let mesh = crate::scene::cells::reference_mesh(c);
         let x = &mesh.positions;
-        let fold = |f: &dyn Fn(&[f64; 3]) -> f64| x.iter().map(f).fold(0.0, f64::max);
-        let bound = fold(&|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt());
-        let radius_xy = fold(&|p| (p[0] * p[0] + p[1] * p[1]).sqrt());
-        let half_thickness = fold(&|p| p[2].abs());
+        let (radius_xy, half_thickness, bound) = crate::scene::placement::extent(x);
         let volume = geometry::inertia_ellipsoid(x, &mesh.triangles).volume;
         let single = matches!(c.population, crate::preset::Population::Count(1)) && !c.wall_layer;
         let free_cells = crate::scene::placement::cell_count(c, size, volume);
