@@ -79,16 +79,35 @@ fn min_image(d: f64, l: f64) -> f64 {
     }
 }
 
+/// `x.rem_euclid(l)`, bit for bit, without the division of `fmod` for the usual case of a
+/// coordinate less than one box length outside [0, l).
+#[inline]
+fn wrap(x: f64, l: f64) -> f64 {
+    if (0.0..l).contains(&x) {
+        x
+    } else if (l..2.0 * l).contains(&x) {
+        // fmod gives x − l exactly here (Sterbenz), as does the subtraction.
+        x - l
+    } else if (-l..0.0).contains(&x) {
+        // rem_euclid: x % l = x, then x + l.
+        x + l
+    } else {
+        x.rem_euclid(l)
+    }
+}
+
 /// Minimum image of a separation |d| < l of two wrapped coordinates (odd in d).
 #[inline]
 fn near_image(d: f64, l: f64) -> f64 {
-    if d > 0.5 * l {
-        d - l
+    // A shift of 0 or ±l, subtracted (d − (−l) is d + l, bit for bit): selects, no branches.
+    let s = if d > 0.5 * l {
+        l
     } else if d < -0.5 * l {
-        d + l
+        -l
     } else {
-        d
-    }
+        0.0
+    };
+    d - s
 }
 
 /// The pair force on vertex `xi` from vertex `xj` (zero beyond the range), in a box periodic in
@@ -113,7 +132,7 @@ fn pair_force(p: &ContactParams, xi: [f64; 3], xj: [f64; 3], lx: f64, ly: f64) -
 /// in each bin; the buffers are kept between rebuilds, so a rebuild does not allocate once the
 /// sizes have settled. Bins are at least `range` wide, so every pair within range lies in
 /// neighbouring bins.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct CellList {
     /// Bins per direction.
     pub bins: [usize; 3],
@@ -123,11 +142,15 @@ pub struct CellList {
     /// start[b]..start[b+1] indexes `items` for bin b.
     start: Vec<u32>,
     items: Vec<u32>,
-    bin_of: Vec<u32>,
+    /// (bin within its plane, plane) of every vertex.
+    bin_of: Vec<(u32, u32)>,
     /// Positions and cells of `items`, in bin order (contiguous reads in the pair loop).
     sorted_x: Vec<[f64; 3]>,
     sorted_cell: Vec<u32>,
+    /// Vertex indices by plane of bins (the first counting sort).
     fill: Vec<u32>,
+    /// Slot in `items` of every vertex.
+    pos_of: Vec<std::sync::atomic::AtomicU32>,
     acc: Vec<[f64; 3]>,
 }
 
@@ -154,7 +177,7 @@ impl CellList {
     fn coords(&self, x: [f64; 3]) -> [usize; 3] {
         let mut c = [0usize; 3];
         for k in 0..2 {
-            let u = x[k].rem_euclid(self.len[k]) / self.width[k];
+            let u = wrap(x[k], self.len[k]) / self.width[k];
             c[k] = (u as usize).min(self.bins[k] - 1);
         }
         let u = (x[2] / self.width[2]).max(0.0);
@@ -165,11 +188,7 @@ impl CellList {
     /// The position wrapped into [0, L) in x and y.
     #[inline]
     fn wrap(&self, x: [f64; 3]) -> [f64; 3] {
-        [
-            x[0].rem_euclid(self.len[0]),
-            x[1].rem_euclid(self.len[1]),
-            x[2],
-        ]
+        [wrap(x[0], self.len[0]), wrap(x[1], self.len[1]), x[2]]
     }
 
     #[inline]
@@ -184,36 +203,98 @@ impl CellList {
     }
 
     /// As [`CellList::rebuild`], also recording the cell of every vertex (vertex v belongs to
-    /// cell v / `nv`).
+    /// cell v / `nv`). Two counting sorts: by z plane of bins (serial, a few hundred counters),
+    /// then within each plane by bin, the planes in parallel, each with its counters in cache.
+    /// The result is that of one stable sort by bin, whatever the thread count.
     pub fn rebuild_with_cells(&mut self, x: &[[f64; 3]], nv: usize) {
-        let nb = self.bins[0] * self.bins[1] * self.bins[2];
-        self.start.clear();
-        self.start.resize(nb + 1, 0);
-        self.bin_of.clear();
-        self.bin_of.reserve(x.len());
-        for p in x {
-            let b = self.index(self.coords(*p)) as u32;
-            self.bin_of.push(b);
-            self.start[b as usize + 1] += 1;
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicU32, Ordering};
+        let plane = self.bins[0] * self.bins[1];
+        let (planes, n) = (self.bins[2], x.len());
+        let nb = plane * planes;
+        // The grid alone (no buffers), to read while the buffers are written.
+        let me = CellList {
+            bins: self.bins,
+            width: self.width,
+            len: self.len,
+            ..Default::default()
+        };
+        // Bin within its plane, and plane, of every vertex.
+        let mut bin_of = std::mem::take(&mut self.bin_of);
+        bin_of.resize(n, (0, 0));
+        bin_of
+            .par_iter_mut()
+            .zip(x.par_iter())
+            .with_min_len(4096)
+            .for_each(|(b, p)| {
+                let c = me.coords(*p);
+                *b = ((c[1] * me.bins[0] + c[0]) as u32, c[2] as u32);
+            });
+        // Vertices by plane, in index order.
+        let mut pstart = vec![0usize; planes + 1];
+        for &(_, k) in &bin_of {
+            pstart[k as usize + 1] += 1;
         }
-        for b in 0..nb {
-            self.start[b + 1] += self.start[b];
+        for k in 0..planes {
+            pstart[k + 1] += pstart[k];
         }
-        self.items.clear();
-        self.items.resize(x.len(), 0);
-        self.sorted_x.clear();
-        self.sorted_x.resize(x.len(), [0.0; 3]);
-        self.sorted_cell.clear();
-        self.sorted_cell.resize(x.len(), 0);
         self.fill.clear();
-        self.fill.extend_from_slice(&self.start[..nb]);
-        for (i, &b) in self.bin_of.iter().enumerate() {
-            let k = self.fill[b as usize] as usize;
-            self.items[k] = i as u32;
-            self.sorted_x[k] = self.wrap(x[i]);
-            self.sorted_cell[k] = if nv == usize::MAX { 0 } else { (i / nv) as u32 };
-            self.fill[b as usize] += 1;
+        self.fill.resize(n, 0);
+        let mut next = pstart.clone();
+        for (i, &(_, k)) in bin_of.iter().enumerate() {
+            self.fill[next[k as usize]] = i as u32;
+            next[k as usize] += 1;
         }
+        self.start.resize(nb + 1, 0);
+        self.items.resize(n, 0);
+        self.sorted_x.resize(n, [0.0; 3]);
+        self.sorted_cell.resize(n, 0);
+        self.pos_of.resize_with(n, || AtomicU32::new(0));
+        // Per plane: its bins' starts, and its vertices in bin order, into disjoint slices.
+        let mut jobs = Vec::with_capacity(planes);
+        {
+            let (mut st, mut it) = (&mut self.start[..nb], &mut self.items[..]);
+            let (mut sx, mut sc) = (&mut self.sorted_x[..], &mut self.sorted_cell[..]);
+            for k in 0..planes {
+                let m = pstart[k + 1] - pstart[k];
+                let (a, b) = std::mem::take(&mut st).split_at_mut(plane);
+                let (c, d) = std::mem::take(&mut it).split_at_mut(m);
+                let (e, g) = std::mem::take(&mut sx).split_at_mut(m);
+                let (h, i) = std::mem::take(&mut sc).split_at_mut(m);
+                jobs.push((k, a, c, e, h));
+                (st, it, sx, sc) = (b, d, g, i);
+            }
+        }
+        let (fill, pos_of, bins) = (&self.fill[..], &self.pos_of[..], &bin_of[..]);
+        jobs.into_par_iter().for_each_init(
+            || vec![0u32; plane],
+            |count, (k, start, items, sx, sc)| {
+                let verts = &fill[pstart[k]..pstart[k + 1]];
+                count.fill(0);
+                for &v in verts {
+                    count[bins[v as usize].0 as usize] += 1;
+                }
+                // Exclusive prefix sum with the running total in a register.
+                let mut run = 0u32;
+                for (c, st) in count.iter_mut().zip(start.iter_mut()) {
+                    *st = pstart[k] as u32 + run;
+                    run += std::mem::replace(c, run);
+                }
+                for &v in verts {
+                    let b = bins[v as usize].0 as usize;
+                    let at = count[b] as usize;
+                    count[b] += 1;
+                    let i = v as usize;
+                    items[at] = v;
+                    sx[at] = me.wrap(x[i]);
+                    sc[at] = if nv == usize::MAX { 0 } else { (i / nv) as u32 };
+                    // Every vertex is in exactly one plane and bin: one store per slot.
+                    pos_of[i].store((pstart[k] + at) as u32, Ordering::Relaxed);
+                }
+            },
+        );
+        self.start[nb] = n as u32;
+        self.bin_of = bin_of;
     }
 
     /// The distinct neighbour offsets along one direction (fewer than three when the box has
@@ -335,18 +416,17 @@ pub fn cell_forces(
                         let mut a = [0.0; 3];
                         for &(rs, re) in &ranges[..nr] {
                             for (xj, &cj) in l.sorted_x[rs..re].iter().zip(&l.sorted_cell[rs..re]) {
-                                if cj == ci {
-                                    continue;
-                                }
                                 // Both wrapped into [0, L): one shift gives the minimum image,
-                                // and the separation stays exactly odd under i ↔ j.
+                                // and the separation stays exactly odd under i ↔ j. The
+                                // distance first and one test after: most candidates are of the
+                                // vertex's own cell or out of range, so the test is predictable.
                                 let d = [
                                     near_image(xi[0] - xj[0], lx),
                                     near_image(xi[1] - xj[1], ly),
                                     xi[2] - xj[2],
                                 ];
                                 let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                if r2 < r2c {
+                                if r2 < r2c && cj != ci {
                                     dmin2 = dmin2.min(r2);
                                     let r = r2.sqrt().max(1e-12);
                                     let sc = p.force(r) / r;
@@ -363,12 +443,15 @@ pub fn cell_forces(
             dmin2
         })
         .reduce(|| f64::INFINITY, f64::min);
-    for (k, &i) in l.items.iter().enumerate() {
-        let fi = &mut f[i as usize];
-        fi[0] += acc[k][0];
-        fi[1] += acc[k][1];
-        fi[2] += acc[k][2];
-    }
+    f.par_iter_mut()
+        .zip(l.pos_of.par_iter())
+        .with_min_len(4096)
+        .for_each(|(fi, k)| {
+            let a = acc[k.load(std::sync::atomic::Ordering::Relaxed) as usize];
+            fi[0] += a[0];
+            fi[1] += a[1];
+            fi[2] += a[2];
+        });
     list.acc = acc;
     dmin2.sqrt()
 }

@@ -39,6 +39,7 @@ impl Kernel {
     }
 
     /// φ(r).
+    #[inline(always)]
     pub fn phi(&self, r: f64) -> f64 {
         let a = r.abs();
         match self {
@@ -66,6 +67,7 @@ impl Kernel {
 
     /// First node index (in node coordinates, before wrapping) of the support around `x`
     /// (a position in lattice units; node i at i + ½).
+    #[inline(always)]
     fn first(&self, x: f64) -> i64 {
         let r = x - 0.5;
         match self {
@@ -98,7 +100,9 @@ pub struct Stencil {
 }
 
 impl Stencil {
-    /// The stencil of a vertex at `pos` in a box of `size`.
+    /// The stencil of a vertex at `pos` in a box of `size`. Inlined, so that the stencil lives
+    /// in registers inside the spreading and interpolation loops.
+    #[inline(always)]
     pub fn new(kernel: Kernel, pos: [f64; 3], size: [usize; 3]) -> Stencil {
         let n = kernel.support();
         let mut s = Stencil {
@@ -110,11 +114,16 @@ impl Stencil {
             (1, (&mut s.iy, &mut s.wy)),
         ] {
             let i0 = kernel.first(pos[d]);
-            let len = size[d] as i64;
+            // One remainder per direction, then step with a wrap (a division costs more than
+            // the rest of the stencil for φ2).
+            let mut i = i0.rem_euclid(size[d] as i64) as usize;
             for m in 0..n {
-                let i = i0 + m as i64;
-                w[m] = kernel.phi(pos[d] - (i as f64 + 0.5));
-                idx[m] = i.rem_euclid(len) as usize;
+                w[m] = kernel.phi(pos[d] - ((i0 + m as i64) as f64 + 0.5));
+                idx[m] = i;
+                i += 1;
+                if i == size[d] {
+                    i = 0;
+                }
             }
         }
         let k0 = kernel.first(pos[2]);
@@ -158,24 +167,35 @@ impl Stencil {
 const SLAB: usize = 4;
 
 /// The immersed-boundary work of one step, kept between steps: vertices binned into slabs of
-/// [`SLAB`] z planes, the force-field rows (y, z) the last spreading wrote, and the lattice
-/// velocity on those rows.
+/// [`SLAB`] z planes and the force-field rows (y, z) the last spreading wrote.
 ///
 /// Spreading runs in two colours, the even slabs in parallel and then the odd ones: a slab's
 /// vertices write only into their own slab and the next, so no two tasks write the same node,
-/// and every node sums its contributions in one fixed order (slab, then vertex order), the same
-/// for any thread count.
+/// and every node sums its contributions in one fixed order (slab, then the order of
+/// [`Coupler::bin`]), the same for any thread count.
 #[derive(Debug, Default)]
 pub struct Coupler {
-    /// Vertex indices by slab, in vertex order within a slab.
+    /// Vertex indices by row of their first node (and so by slab), see [`Coupler::bin`].
     order: Vec<u32>,
+    /// Counting-sort cursors, one per row.
+    row_start: Vec<usize>,
+    /// Row of every vertex's first node.
+    key: Vec<u32>,
     /// Start of each slab's vertices in `order` (slabs + 1 entries).
     starts: Vec<usize>,
     /// Rows j + ny·k that hold spread force (and so need the velocity).
     rows: Vec<bool>,
-    /// Lattice velocity on the rows in `rows`, canonical index.
-    u: Vec<[f64; 3]>,
+    /// Position of every vertex in `order`.
+    pos_of: Vec<u32>,
+    /// Interpolated velocities in `order`.
+    sorted_u: Vec<[f64; 3]>,
+    /// Lattice velocity of the last [`RING`] planes, one ring per interpolation task.
+    rings: Vec<Vec<[f64; 3]>>,
 }
+
+/// Planes of lattice velocity an interpolation task keeps: the 2 SLAB − 1 that one slab's
+/// vertices read, rounded up.
+const RING: usize = 2 * SLAB;
 
 impl Coupler {
     /// Zeroes the force left by the last spreading and adds the vertex forces to the field:
@@ -204,7 +224,6 @@ impl Coupler {
             fy.par_iter_mut().for_each(|v| *v = 0.0);
             fz.par_iter_mut().for_each(|v| *v = 0.0);
             self.rows = vec![false; ny * nz];
-            self.u = vec![[0.0; 3]; n];
         }
         self.bin(kernel, size, positions);
         let (order, starts) = (&self.order[..], &self.starts[..]);
@@ -274,26 +293,45 @@ impl Coupler {
         }
     }
 
-    /// Sorts the vertices into slabs by the first z node of their support (counting sort, so
-    /// vertex order within a slab).
+    /// Sorts the vertices by the row (y, z) of their support's first node, which also sorts
+    /// them into slabs (counting sort, so vertex order within a row): neighbouring vertices in
+    /// this order touch neighbouring memory, where vertex order would jump between cells.
     fn bin(&mut self, kernel: Kernel, size: [usize; 3], positions: &[[f64; 3]]) {
-        let nz = size[2];
+        let (ny, nz) = (size[1], size[2]);
         let slabs = nz.div_ceil(SLAB);
-        let slab_of = |p: &[f64; 3]| (kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize) / SLAB;
+        let row_of = |p: &[f64; 3]| {
+            let k = kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize;
+            kernel.first(p[1]).rem_euclid(ny as i64) as usize + ny * k
+        };
+        // The keys in parallel (a remainder each), the sort serially.
+        {
+            use rayon::prelude::*;
+            self.key.resize(positions.len(), 0);
+            self.key
+                .par_iter_mut()
+                .zip(positions.par_iter())
+                .with_min_len(4096)
+                .for_each(|(k, p)| *k = row_of(p) as u32);
+        }
+        let next = &mut self.row_start;
+        next.clear();
+        next.resize(ny * nz + 1, 0);
+        for &r in &self.key {
+            next[r as usize + 1] += 1;
+        }
+        for r in 0..ny * nz {
+            next[r + 1] += next[r];
+        }
         self.starts.clear();
-        self.starts.resize(slabs + 1, 0);
-        for p in positions {
-            self.starts[slab_of(p) + 1] += 1;
-        }
-        for s in 0..slabs {
-            self.starts[s + 1] += self.starts[s];
-        }
-        let mut next = self.starts[..slabs].to_vec();
+        self.starts
+            .extend((0..=slabs).map(|s| next[(s * SLAB).min(nz) * ny]));
         self.order.resize(positions.len(), 0);
-        for (v, p) in positions.iter().enumerate() {
-            let s = slab_of(p);
-            self.order[next[s]] = v as u32;
-            next[s] += 1;
+        self.pos_of.resize(positions.len(), 0);
+        for (v, &r) in self.key.iter().enumerate() {
+            let r = r as usize;
+            self.order[next[r]] = v as u32;
+            self.pos_of[v] = next[r] as u32;
+            next[r] += 1;
         }
     }
 
@@ -301,6 +339,12 @@ impl Coupler {
     /// `velocity_row(r, scratch, u)` filling u of the nx nodes of row r = j + ny·k (`scratch`:
     /// nx slots of work space). The positions must be those of the last [`Coupler::spread`]:
     /// u is evaluated once per node, on the rows that spreading wrote.
+    ///
+    /// Slab by slab, in the spreading's vertex order: a task owns a run of slabs and keeps u of
+    /// the last [`RING`] planes, so a vertex reads u from cache right after it was computed and
+    /// the lattice velocity is never stored whole. Each node's u comes from the same function
+    /// whichever task computes it (the planes at the start of a run are computed by two tasks),
+    /// so the result is the same for any thread count.
     pub fn interpolate(
         &mut self,
         kernel: Kernel,
@@ -311,37 +355,81 @@ impl Coupler {
     ) {
         use rayon::prelude::*;
         let [nx, ny, nz] = size;
+        let layer = nx * ny;
         assert!(
-            self.rows.len() == ny * nz && out.len() == positions.len(),
+            self.rows.len() == ny * nz
+                && out.len() == positions.len()
+                && self.order.len() == positions.len(),
             "interpolate: call spread at the same positions first"
         );
-        let rows = &self.rows;
-        self.u
-            .par_chunks_mut(nx)
-            .enumerate()
-            .with_min_len(ny)
+        let (order, starts, rows) = (&self.order[..], &self.starts[..], &self.rows[..]);
+        let slabs = starts.len() - 1;
+        // Runs of slabs: a few per thread (each run recomputes SLAB − 1 planes of the one before).
+        let per = slabs.div_ceil(2 * rayon::current_num_threads()).max(1);
+        let mut sorted = std::mem::take(&mut self.sorted_u);
+        sorted.resize(positions.len(), [0.0; 3]);
+        let mut runs = Vec::with_capacity(slabs.div_ceil(per));
+        let mut rest = &mut sorted[..];
+        for s0 in (0..slabs).step_by(per) {
+            let s1 = (s0 + per).min(slabs);
+            let (a, b) = rest.split_at_mut(starts[s1] - starts[s0]);
+            runs.push((s0, s1, a));
+            rest = b;
+        }
+        let mut rings = std::mem::take(&mut self.rings);
+        rings.resize_with(runs.len(), Vec::new);
+        rings
+            .iter_mut()
+            .for_each(|r| r.resize(RING * layer, [0.0; 3]));
+        runs.into_par_iter()
+            .zip(rings.par_iter_mut())
             .for_each_init(
                 || vec![[0.0; 4]; nx],
-                |scratch, (r, u)| {
-                    if rows[r] {
-                        velocity_row(r, scratch, u);
+                |scratch, ((s0, s1, dst), ring)| {
+                    let mut next = s0 * SLAB; // first plane not yet in the ring
+                    for s in s0..s1 {
+                        // A vertex of slab s has its first z node in [SLAB s, SLAB s + SLAB) and at
+                        // most SLAB nodes, so it reads planes [SLAB s, SLAB s + 2 SLAB − 1).
+                        let need = (s * SLAB + 2 * SLAB - 1).min(nz);
+                        while next < need {
+                            let slot = (next % RING) * layer;
+                            for j in 0..ny {
+                                let r = j + ny * next;
+                                if rows[r] {
+                                    let at = slot + j * nx;
+                                    velocity_row(r, scratch, &mut ring[at..at + nx]);
+                                }
+                            }
+                            next += 1;
+                        }
+                        let base = starts[s] - starts[s0];
+                        for (k, &v) in order[starts[s]..starts[s + 1]].iter().enumerate() {
+                            let st = Stencil::new(kernel, positions[v as usize], size);
+                            let mut acc = [0.0; 3];
+                            for c in 0..st.nz {
+                                for b in 0..st.n {
+                                    let wyz = st.wy[b] * st.wz[c];
+                                    let row = (st.iz[c] % RING) * layer + st.iy[b] * nx;
+                                    for a in 0..st.n {
+                                        let (u, w) = (&ring[st.ix[a] + row], st.wx[a] * wyz);
+                                        acc[0] += w * u[0];
+                                        acc[1] += w * u[1];
+                                        acc[2] += w * u[2];
+                                    }
+                                }
+                            }
+                            dst[base + k] = acc;
+                        }
                     }
                 },
             );
-        let vel = &self.u[..];
+        let pos_of = &self.pos_of[..];
         out.par_iter_mut()
-            .zip(positions.par_iter())
-            .with_min_len(256)
-            .for_each(|(u, p)| {
-                let s = Stencil::new(kernel, *p, size);
-                let mut acc = [0.0; 3];
-                s.for_each(size, |i, w| {
-                    acc[0] += w * vel[i][0];
-                    acc[1] += w * vel[i][1];
-                    acc[2] += w * vel[i][2];
-                });
-                *u = acc;
-            });
+            .zip(pos_of.par_iter())
+            .with_min_len(4096)
+            .for_each(|(u, &k)| *u = sorted[k as usize]);
+        self.sorted_u = sorted;
+        self.rings = rings;
     }
 }
 

@@ -522,40 +522,92 @@ impl<T: Real> Lattice<T> {
 
     /// ρ and momentum Σ f c of the nx nodes of row (j, k) (fluid coordinates) in the given
     /// layout, summed over q in the order of [`Lattice::node`]: the same bits as from `node`,
-    /// without a per-node index computation.
+    /// without a per-node index computation. All 19 streams are read together, eight nodes at a
+    /// time, with the sums in registers (one pass over the row's data, as in the sweep).
     pub fn row_moments(&self, j: usize, k: usize, swapped: bool, m: &mut [[f64; 4]]) {
         let (nx, ny) = (self.nx, self.ny);
         assert!(m.len() == nx, "row_moments: one slot per node of a row");
-        m.iter_mut().for_each(|v| *v = [0.0; 4]);
         let kk = k + 1;
+        // f_q of node x sits at start[q] + (x − sx[q]) mod nx.
+        let mut start = [0usize; 19];
+        let mut sx = [0isize; 19];
         for q in 0..19 {
             let c = C[q];
-            let (cf, sh) = ([c[0] as f64, c[1] as f64, c[2] as f64], shift::<T>(q));
-            let (row, dx) = if swapped {
+            if swapped {
                 // f_q of node x sits in array opp(q) at x − c_q.
                 let jj = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
                 let kq = (kk as isize - c[2] as isize) as usize;
-                (
-                    OPP[q] * self.stride + nx * (jj + ny * kq),
-                    (nx as isize - c[0] as isize) as usize % nx,
-                )
+                start[q] = self.off + OPP[q] * self.stride + nx * (jj + ny * kq);
+                sx[q] = c[0] as isize;
             } else {
-                (q * self.stride + nx * (j + ny * kk), 0)
-            };
-            let src = &self.buf[self.off + row..self.off + row + nx];
-            // node i reads src[(i + dx) mod nx]: two straight runs
-            let (head, tail) = m.split_at_mut(nx - dx);
-            for (v, f) in head
-                .iter_mut()
-                .zip(&src[dx..])
-                .chain(tail.iter_mut().zip(&src[..dx]))
-            {
-                let f = f.get() + sh;
-                v[0] += f;
-                v[1] += f * cf[0];
-                v[2] += f * cf[1];
-                v[3] += f * cf[2];
+                start[q] = self.off + q * self.stride + nx * (j + ny * kk);
             }
+        }
+        let buf = &self.buf[..];
+        // Adds f c_q to the sums; c is ±1 or 0, so f·c is exact and a zero term adds nothing.
+        #[inline(always)]
+        fn add(v: &mut f64, f: f64, c: i32) {
+            if c == 1 {
+                *v += f;
+            } else if c == -1 {
+                *v -= f;
+            }
+        }
+        let one = |i: usize| {
+            let mut v = [0.0; 4];
+            for q in 0..19 {
+                let at = start[q] + (i as isize - sx[q]).rem_euclid(nx as isize) as usize;
+                let f = buf[at].get() + shift::<T>(q);
+                v[0] += f;
+                add(&mut v[1], f, C[q][0]);
+                add(&mut v[2], f, C[q][1]);
+                add(&mut v[3], f, C[q][2]);
+            }
+            v
+        };
+        // Nodes whose 19 values lie inside their rows without wrapping.
+        let (lo, hi) = if swapped {
+            (1.min(nx), nx.saturating_sub(1))
+        } else {
+            (0, nx)
+        };
+        const L: usize = LANES;
+        let mut i = lo;
+        while i + L <= hi {
+            let (mut r, mut jx, mut jy, mut jz) = (
+                V::<L>::splat(0.0),
+                V::splat(0.0),
+                V::splat(0.0),
+                V::splat(0.0),
+            );
+            // Unrolled over q, so that c_q is a constant and each sum only adds or subtracts.
+            macro_rules! acc {
+                ($($q:literal)*) => {$({
+                    let at = (start[$q] as isize + i as isize - sx[$q]) as usize;
+                    let src = &buf[at..at + L];
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
+                    unsafe {
+                        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                            src.as_ptr().wrapping_add(PF * 64 / std::mem::size_of::<T>())
+                                as *const i8,
+                        );
+                    }
+                    let f = V::<L>(std::array::from_fn(|l| src[l].get() + shift::<T>($q)));
+                    r = r + f;
+                    match C[$q][0] { 1 => jx = jx + f, -1 => jx = jx - f, _ => {} }
+                    match C[$q][1] { 1 => jy = jy + f, -1 => jy = jy - f, _ => {} }
+                    match C[$q][2] { 1 => jz = jz + f, -1 => jz = jz - f, _ => {} }
+                })*};
+            }
+            acc!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
+            for l in 0..L {
+                m[i + l] = [r.0[l], jx.0[l], jy.0[l], jz.0[l]];
+            }
+            i += L;
+        }
+        for i in (i..hi).chain(0..lo).chain(hi.max(lo)..nx) {
+            m[i] = one(i);
         }
     }
 
