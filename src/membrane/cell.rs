@@ -15,9 +15,9 @@
 
 use super::area::AreaParams;
 use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams};
-use super::mesh::{add, cross, dot, scale, sub, Mesh};
+use super::mesh::{cross, dot, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
-use super::shear::{triangle_forces, triangle_reference, StrainEnergy, TriangleRef};
+use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
 use super::skalak::SkalakParams;
 use super::volume::VolumeParams;
 use rayon::prelude::*;
@@ -150,6 +150,10 @@ pub struct CellModel {
     edges: Vec<[u32; 4]>,
     /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
     edge_hot: Vec<[u32; 4]>,
+    /// `edge_hot` as structure of arrays (a, b, t1, t2).
+    edge_v: [Vec<u32>; 4],
+    /// The triangles' vertices as structure of arrays (v0, v1, v2).
+    tri_v: [Vec<u32>; 3],
     theta_eq: Vec<f64>,
     area0: f64,
     volume0: f64,
@@ -171,7 +175,7 @@ impl CellModel {
             .iter()
             .map(|e| [e.v[0], e.v[1], e.opp[0], e.opp[1]])
             .collect();
-        let edge_hot = reference
+        let edge_hot: Vec<[u32; 4]> = reference
             .edges
             .iter()
             .map(|e| [e.v[0], e.v[1], e.tri[0], e.tri[1]])
@@ -205,8 +209,12 @@ impl CellModel {
                 )
             })
             .collect();
+        let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
+        let edge_v = [0, 1, 2, 3].map(|k| edge_hot.iter().map(|e: &[u32; 4]| e[k]).collect());
         let mut m = CellModel {
             params,
+            tri_v,
+            edge_v,
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
             tri_ref,
@@ -312,9 +320,9 @@ impl CellModel {
             }
             let on = [shear_on, area_on, vol_on, bend_on];
             energy += match p.shear_law {
-                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, s, tension, pressure),
+                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
                 ShearLaw::NeoHookean => {
-                    self.force_sweep_any(&p.neo_hookean(), on, s, tension, pressure)
+                    self.force_sweep_any(&p.neo_hookean(), on, x, s, tension, pressure)
                 }
             };
             for (fv, a) in f.iter_mut().zip(&s.acc) {
@@ -330,50 +338,37 @@ impl CellModel {
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
         let xr = x[0].0;
+        let last = x.len() - 1;
+        let nt = self.triangles.len();
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
-        let mut y0 = [[0.0; BLOCK]; 3];
-        let mut nb = [[0.0; BLOCK]; 3];
-        let mut at = [0.0; BLOCK];
-        let mut vt = [0.0; BLOCK];
-        for (b, tris) in self.triangles.chunks(BLOCK).enumerate() {
-            let n = tris.len();
-            let start = b * BLOCK;
-            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors(&mut s.e12, start..start + n);
-            for (j, t) in tris.iter().enumerate() {
-                let x0 = x[t[0] as usize].0;
-                let x1 = x[t[1] as usize].0;
-                let x2 = x[t[2] as usize].0;
-                e1x[j] = x1[0] - x0[0];
-                e1y[j] = x1[1] - x0[1];
-                e1z[j] = x1[2] - x0[2];
-                e2x[j] = x2[0] - x0[0];
-                e2y[j] = x2[1] - x0[1];
-                e2z[j] = x2[2] - x0[2];
-                for k in 0..3 {
-                    y0[k][j] = x0[k] - xr[k];
-                }
-            }
-            let rn = &mut s.rn[start..start + n];
-            for j in 0..n {
-                let a = [e1x[j], e1y[j], e1z[j]];
-                let c = [e2x[j], e2y[j], e2z[j]];
-                let nv = cross(a, c);
-                let n2 = dot(nv, nv);
-                let r = 1.0 / n2.sqrt();
-                for k in 0..3 {
-                    nb[k][j] = nv[k];
-                }
-                rn[j] = r;
-                at[j] = n2 * r;
-                vt[j] = y0[0][j] * nv[0] + y0[1][j] * nv[1] + y0[2][j] * nv[2];
-            }
-            for (j, o) in s.nrm[start..start + n].iter_mut().enumerate() {
-                *o = Acc([nb[0][j], nb[1][j], nb[2][j], 0.0]);
-            }
-            lane_sum(&mut acc_a, &at[..n]);
-            lane_sum(&mut acc_v, &vt[..n]);
+        let [t0, t1, t2] = &self.tri_v;
+        let [g11, g12, g22] = &mut s.metric;
+        let (g11, g12, g22) = (&mut g11[..nt], &mut g12[..nt], &mut g22[..nt]);
+        let nrm = &mut s.nrm[..nt];
+        let rn = &mut s.rn[..nt];
+        let at = &mut s.at[..nt];
+        let vt = &mut s.vt[..nt];
+        let (t0, t1, t2) = (&t0[..nt], &t1[..nt], &t2[..nt]);
+        for j in 0..nt {
+            let x0 = x[(t0[j] as usize).min(last)].0;
+            let x1 = x[(t1[j] as usize).min(last)].0;
+            let x2 = x[(t2[j] as usize).min(last)].0;
+            let a = sub3(x1, x0);
+            let c = sub3(x2, x0);
+            g11[j] = dot(a, a);
+            g12[j] = dot(a, c);
+            g22[j] = dot(c, c);
+            let nv = cross(a, c);
+            let n2 = dot(nv, nv);
+            let r = 1.0 / n2.sqrt();
+            nrm[j] = Acc([nv[0], nv[1], nv[2], 0.0]);
+            rn[j] = r;
+            at[j] = n2 * r;
+            vt[j] = (x0[0] - xr[0]) * nv[0] + (x0[1] - xr[1]) * nv[1] + (x0[2] - xr[2]) * nv[2];
         }
+        lane_sum(&mut acc_a, at);
+        lane_sum(&mut acc_v, vt);
         (
             0.5 * acc_a.iter().sum::<f64>(),
             acc_v.iter().sum::<f64>() / 6.0,
@@ -384,40 +379,43 @@ impl CellModel {
     /// `bending`), from the triangle normals cached by sweep 1.
     fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
+        let ne = self.edge_hot.len();
+        let nt = self.triangles.len();
+        let lastv = x.len() - 1;
+        let lastt = nt - 1;
         let mut acc = [0.0; LANES];
-        let mut ev = [[0.0; BLOCK]; 3];
-        let mut n1 = [[0.0; BLOCK]; 3];
-        let mut n2 = [[0.0; BLOCK]; 3];
-        let mut en = [0.0; BLOCK];
-        for (b, edges) in self.edge_hot.chunks(BLOCK).enumerate() {
-            let n = edges.len();
-            let r = b * BLOCK..b * BLOCK + n;
-            for (j, e) in edges.iter().enumerate() {
-                let xa = x[e[0] as usize].0;
-                let xb = x[e[1] as usize].0;
-                let na = s.nrm[e[2] as usize].0;
-                let nb = s.nrm[e[3] as usize].0;
-                for k in 0..3 {
-                    ev[k][j] = xb[k] - xa[k];
-                    n1[k][j] = na[k];
-                    n2[k][j] = nb[k];
-                }
-            }
-            let th0 = &self.theta_eq[r.clone()];
-            let q = &mut s.q[r];
-            for j in 0..n {
-                let e = [ev[0][j], ev[1][j], ev[2][j]];
-                let a = [n1[0][j], n1[1][j], n1[2][j]];
-                let c = [n2[0][j], n2[1][j], n2[2][j]];
-                // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
-                let l = dot(e, e).sqrt();
-                let (th, il) = atan2_inv(dot(cross(a, c), e), dot(a, c) * l, l);
-                let d = wrap_angle(th - th0[j]);
-                en[j] = kb * d * d;
-                q[j] = 2.0 * kb * d * il;
-            }
-            lane_sum(&mut acc, &en[..n]);
+        let [va, vb, ta, tb] = &self.edge_v;
+        let (va, vb, ta, tb) = (&va[..ne], &vb[..ne], &ta[..ne], &tb[..ne]);
+        let nrm = &s.nrm[..nt];
+        let th0 = &self.theta_eq[..ne];
+        let [ys, xs, ls] = &mut s.eyxl;
+        let (ys, xs, ls) = (&mut ys[..ne], &mut xs[..ne], &mut ls[..ne]);
+        // Gathers and the dot products first (a loop the compiler vectorises with gathers),
+        // then the angle arithmetic over flat arrays.
+        for j in 0..ne {
+            let xa = x[(va[j] as usize).min(lastv)].0;
+            let xb = x[(vb[j] as usize).min(lastv)].0;
+            let i1 = (ta[j] as usize).min(lastt);
+            let i2 = (tb[j] as usize).min(lastt);
+            let e = sub3(xb, xa);
+            let a = nrm[i1].0;
+            let c = nrm[i2].0;
+            let (a, c) = ([a[0], a[1], a[2]], [c[0], c[1], c[2]]);
+            ys[j] = dot(cross(a, c), e);
+            xs[j] = dot(a, c);
+            ls[j] = dot(e, e);
         }
+        let q = &mut s.q[..ne];
+        let en = &mut s.en[..ne];
+        for j in 0..ne {
+            // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
+            let l = ls[j].sqrt();
+            let (th, il) = atan2_inv(ys[j], xs[j] * l, l);
+            let d = wrap_angle(th - th0[j]);
+            en[j] = kb * d * d;
+            q[j] = 2.0 * kb * d * il;
+        }
+        lane_sum(&mut acc, en);
         acc.iter().sum()
     }
 
@@ -425,6 +423,7 @@ impl CellModel {
         &self,
         law: &S,
         on: [bool; 4],
+        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
@@ -433,7 +432,7 @@ impl CellModel {
             ($($sh:literal $ar:literal $vo:literal $be:literal),*) => {
                 match on {
                     $([$sh, $ar, $vo, $be] => {
-                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, s, tension, pressure)
+                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, x, s, tension, pressure)
                     })*
                     _ => 0.0,
                 }
@@ -450,14 +449,22 @@ impl CellModel {
 
     /// Sweep 3: all forces of each triangle, returning the shear energy.
     ///
-    /// Shear from `shear`; −tension ∇A with ∇_1 A_t = ½ e2 × n̂, ∇_2 A_t = −½ e1 × n̂,
-    /// ∇_0 = −∇_1 − ∇_2; −pressure ∇V with ∇_v V = Σ_t∋v N_t/6 on a closed surface
+    /// Every term's force on a corner is a combination of the edge vectors e1, e2 and the normal
+    /// N = e1 × e2, so a first, vectorised loop over a block computes five scalars per triangle
+    /// from the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 and 1/|N| alone, and a second loop
+    /// forms f1 = c11 e1 + c12 e2 + γ1 N, f2 = c12 e1 + c22 e2 + γ2 N,
+    /// f0 = −f1 − f2 − (pressure/2) N in padded 4-vectors and scatter-adds them.
+    ///
+    /// Shear from `shear::triangle_stress`. −tension ∇A with ∇_1 A_t = ½ e2 × n̂,
+    /// ∇_2 A_t = −½ e1 × n̂, where e2 × N = g22 e1 − g12 e2 and e1 × N = g12 e1 − g11 e2.
+    /// −pressure ∇V with ∇_v V = Σ_t∋v N_t/6 on a closed surface
     /// (Σ_t∋v y_b × y_c = Σ_t∋v N_t + y_v × Σ_ring (y_c − y_b), and the ring sum telescopes to 0).
     /// Bending: by `bending`, the force of edge i → j with opposite vertex k in this triangle is
     /// 2√3 κ_B (θ − θ^eq) |e| N/|N|² times (−(1 − s), −s, 1) on (i, j, k), s = (x_k − x_i)·e/|e|²:
     /// with q = 2√3 κ_B (θ − θ^eq)/|e| that is q N/|N|² times (−(x_j − x_i)·(x_j − x_k),
-    /// −(x_k − x_i)·(x_j − x_i), |e|²), dot products of the metric g11 = e1·e1, g12 = e1·e2,
-    /// g22 = e2·e2 of the triangle. The three edges' weights are summed per corner.
+    /// −(x_k − x_i)·(x_j − x_i), |e|²), dot products of the metric. The three edges' weights are
+    /// summed per corner; the corner-0 weight is minus the other two (each edge's three weights
+    /// sum to zero), so bending adds nothing to the −f1 − f2 of corner 0 beyond N's share.
     #[inline(always)]
     fn force_sweep<
         S: StrainEnergy,
@@ -468,19 +475,20 @@ impl CellModel {
     >(
         &self,
         law: &S,
+        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
     ) -> f64 {
         let mut acc = [0.0; LANES];
         let mut qe = [[0.0; BLOCK]; 3];
-        let mut f0 = [[0.0; BLOCK]; 3];
-        let mut f1 = [[0.0; BLOCK]; 3];
-        let mut f2 = [[0.0; BLOCK]; 3];
+        let mut co = [[0.0; BLOCK]; 5];
         let mut en = [0.0; BLOCK];
         let ht = 0.5 * tension;
-        let p6 = pressure / 6.0;
+        let p6 = if VOL { pressure / 6.0 } else { 0.0 };
+        let gs = -3.0 * p6;
         let [m00, m01, m11, a0] = &self.tri_ref;
+        let last = x.len() - 1;
         for (b, (tris, tedges)) in self
             .triangles
             .chunks(BLOCK)
@@ -503,62 +511,69 @@ impl CellModel {
                 &a0[r.clone()],
             );
             let rn = &s.rn[r.clone()];
-            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors_ref(&s.e12, r);
+            let [g11, g12, g22] = &s.metric;
+            let (g11, g12, g22) = (&g11[r.clone()], &g12[r.clone()], &g22[r.clone()]);
             for j in 0..n {
-                let a = [e1x[j], e1y[j], e1z[j]];
-                let c = [e2x[j], e2y[j], e2z[j]];
-                let mut g0 = [0.0; 3];
-                let mut g1 = [0.0; 3];
-                let mut g2 = [0.0; 3];
+                let (g11, g12, g22) = (g11[j], g12[j], g22[j]);
+                let (mut c11, mut c12, mut c22) = (0.0, 0.0, 0.0);
+                let (mut y1, mut y2) = (-p6, -p6);
                 if SHEAR {
                     let tr = [m00[j], m01[j], m11[j], a0[j]];
-                    let (w, q1, q2) = triangle_forces(law, &tr, a, c);
+                    let (w, h00, h01, h11) = triangle_stress(law, &tr, g11, g12, g22);
                     en[j] = w;
-                    g1 = q1;
-                    g2 = q2;
-                    g0 = [-(q1[0] + q2[0]), -(q1[1] + q2[1]), -(q1[2] + q2[2])];
+                    (c11, c12, c22) = (h00, h01, h11);
                 }
-                let nv = cross(a, c);
                 if AREA {
                     let h = ht * rn[j];
-                    let a1 = scale(cross(c, nv), -h);
-                    let a2 = scale(cross(a, nv), h);
-                    g1 = add(g1, a1);
-                    g2 = add(g2, a2);
-                    g0 = sub(g0, add(a1, a2));
-                }
-                if VOL {
-                    let pv = scale(nv, p6);
-                    g0 = sub(g0, pv);
-                    g1 = sub(g1, pv);
-                    g2 = sub(g2, pv);
+                    c11 -= h * g22;
+                    c12 += h * g12;
+                    c22 -= h * g11;
                 }
                 if BEND {
-                    let (g11, g12, g22) = (dot(a, a), dot(a, c), dot(c, c));
                     let (q01, q02, q12) = (qe[0][j], qe[1][j], qe[2][j]);
                     let (h1, h2) = (g11 - g12, g22 - g12);
-                    let b0 = -q01 * h1 - q02 * h2 + q12 * (h1 + h2);
                     let b1 = -q01 * g12 + q02 * g22 - q12 * h2;
                     let b2 = q01 * g11 - q02 * g12 - q12 * h1;
                     let r2 = rn[j] * rn[j];
-                    g0 = add(g0, scale(nv, b0 * r2));
-                    g1 = add(g1, scale(nv, b1 * r2));
-                    g2 = add(g2, scale(nv, b2 * r2));
+                    y1 += b1 * r2;
+                    y2 += b2 * r2;
                 }
-                for k in 0..3 {
-                    f0[k][j] = g0[k];
-                    f1[k][j] = g1[k];
-                    f2[k][j] = g2[k];
-                }
+                co[0][j] = c11;
+                co[1][j] = c12;
+                co[2][j] = c22;
+                co[3][j] = y1;
+                co[4][j] = y2;
             }
             if SHEAR {
                 lane_sum(&mut acc, &en[..n]);
             }
+            let nrm = &s.nrm[r];
             let acc_v = &mut s.acc[..];
             for (j, t) in tris.iter().enumerate() {
-                acc_v[t[0] as usize].add([f0[0][j], f0[1][j], f0[2][j], 0.0]);
-                acc_v[t[1] as usize].add([f1[0][j], f1[1][j], f1[2][j], 0.0]);
-                acc_v[t[2] as usize].add([f2[0][j], f2[1][j], f2[2][j], 0.0]);
+                let i = [0, 1, 2].map(|k| (t[k] as usize).min(last));
+                let p0 = x[i[0]].0;
+                let e1 = sub4(x[i[1]].0, p0);
+                let e2 = sub4(x[i[2]].0, p0);
+                let (c11, c12, c22, y1, y2) = (co[0][j], co[1][j], co[2][j], co[3][j], co[4][j]);
+                let nv = nrm[j].0;
+                let mut f1 = [0.0; 4];
+                let mut f2 = [0.0; 4];
+                let mut f0 = [0.0; 4];
+                for k in 0..4 {
+                    f1[k] = c11 * e1[k] + c12 * e2[k];
+                    f2[k] = c12 * e1[k] + c22 * e2[k];
+                    if VOL || BEND {
+                        f1[k] += y1 * nv[k];
+                        f2[k] += y2 * nv[k];
+                    }
+                    f0[k] = -f1[k] - f2[k];
+                    if VOL {
+                        f0[k] += gs * nv[k];
+                    }
+                }
+                acc_v[i[0]].add(f0);
+                acc_v[i[1]].add(f1);
+                acc_v[i[2]].add(f2);
             }
         }
         acc.iter().sum()
@@ -637,11 +652,18 @@ fn lane_sum(acc: &mut [f64; LANES], v: &[f64]) {
 struct Scratch {
     /// Per triangle: N = e1 × e2, padded to 32 bytes (the edge sweep gathers two per edge).
     nrm: Vec<Acc>,
+    /// Per triangle: twice its area and six times its volume contribution.
+    at: Vec<f64>,
+    vt: Vec<f64>,
+    /// Per edge: bending energy.
+    en: Vec<f64>,
+    /// Per edge: (N1 × N2)·e, N1·N2 and |e|².
+    eyxl: [Vec<f64>; 3],
     /// Per triangle: 1/|N|.
     rn: Vec<f64>,
-    /// Per triangle: the edge vectors e1 = x1 − x0, e2 = x2 − x0 by component (x, y, z of e1,
-    /// then of e2), written by the normal sweep and read in order by the force sweep.
-    e12: [Vec<f64>; 6],
+    /// Per triangle: the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 of its edge vectors
+    /// e1 = x1 − x0, e2 = x2 − x0, written by the normal sweep and read by the force sweep.
+    metric: [Vec<f64>; 3],
     /// Per edge: q = 2√3 κ_B (θ − θ^eq)/|e|.
     q: Vec<f64>,
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
@@ -655,6 +677,18 @@ struct Scratch {
 fn load_positions(xs: &mut Vec<Acc>, x: &[[f64; 3]]) {
     xs.clear();
     xs.extend(x.iter().map(|p| Acc([p[0], p[1], p[2], 0.0])));
+}
+
+/// x1 − x0 of two padded positions.
+#[inline(always)]
+fn sub3(a: [f64; 4], b: [f64; 4]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// a − b of two padded 4-vectors.
+#[inline(always)]
+fn sub4(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
 }
 
 /// One padded force accumulator.
@@ -671,29 +705,23 @@ impl Acc {
     }
 }
 
-/// The edge-vector components of triangles `r`, writable.
-fn edge_vectors(e12: &mut [Vec<f64>; 6], r: std::ops::Range<usize>) -> [&mut [f64]; 6] {
-    let [a, b, c, d, e, f] = e12;
-    [a, b, c, d, e, f].map(|v| &mut v[r.clone()])
-}
-
-/// The edge-vector components of triangles `r`.
-fn edge_vectors_ref(e12: &[Vec<f64>; 6], r: std::ops::Range<usize>) -> [&[f64]; 6] {
-    let [a, b, c, d, e, f] = e12;
-    [a, b, c, d, e, f].map(|v| &v[r.clone()])
-}
-
 impl Scratch {
     fn prepare(&mut self, nt: usize, ne: usize) {
         if self.rn.len() < nt {
             self.rn.resize(nt, 0.0);
-            for v in &mut self.e12 {
+            for v in &mut self.metric {
                 v.resize(nt, 0.0);
             }
             self.nrm.resize(nt, Acc::default());
+            self.at.resize(nt, 0.0);
+            self.vt.resize(nt, 0.0);
         }
         if self.q.len() < ne {
             self.q.resize(ne, 0.0);
+            self.en.resize(ne, 0.0);
+            for v in &mut self.eyxl {
+                v.resize(ne, 0.0);
+            }
         }
     }
     fn clear_acc(&mut self, nv: usize) {

@@ -67,29 +67,40 @@ pub fn triangle_forces<S: StrainEnergy>(
     e1: [f64; 3],
     e2: [f64; 3],
 ) -> (f64, [f64; 3], [f64; 3]) {
+    let (w, h00, h01, h11) = triangle_stress(law, r, dot(e1, e1), dot(e1, e2), dot(e2, e2));
+    let f1 = [0, 1, 2].map(|k| h00 * e1[k] + h01 * e2[k]);
+    let f2 = [0, 1, 2].map(|k| h01 * e1[k] + h11 * e2[k]);
+    (w, f1, f2)
+}
+
+/// Energy of one triangle and −A0 K (see the module doc) from its metric g11 = e1·e1,
+/// g12 = e1·e2, g22 = e2·e2: the forces on vertices 1 and 2 are h00 e1 + h01 e2 and
+/// h01 e1 + h11 e2. Returns (A0 w, h00, h01, h11); the force sweep needs only these scalars.
+#[inline(always)]
+pub fn triangle_stress<S: StrainEnergy>(
+    law: &S,
+    r: &TriangleRef,
+    g11: f64,
+    g12: f64,
+    g22: f64,
+) -> (f64, f64, f64, f64) {
     let (m00, m01, m11, a0) = (r[0], r[1], r[2], r[3]);
-    let [c00, c01, c11] = right_cauchy_green(r, e1, e2);
+    // C = Mᵀ G M with M upper triangular.
+    let c00 = m00 * m00 * g11;
+    let c01 = m00 * (m01 * g11 + m11 * g12);
+    let c11 = m01 * m01 * g11 + 2.0 * m01 * m11 * g12 + m11 * m11 * g22;
     let i1 = c00 + c11 - 2.0;
     let i2 = c00 * c11 - c01 * c01 - 1.0;
     let (w, w1, w2) = law.density(i1, i2);
-    // S = 2 w1 I + 2 w2 adj(C)
-    let s00 = 2.0 * (w1 + w2 * c11);
-    let s11 = 2.0 * (w1 + w2 * c00);
-    let s01 = -2.0 * w2 * c01;
-    // K = M S Mᵀ (symmetric)
+    // −A0 S/2 with S = 2 w1 I + 2 w2 adj(C).
+    let (w1, w2) = (-2.0 * a0 * w1, -2.0 * a0 * w2);
+    let s00 = w1 + w2 * c11;
+    let s11 = w1 + w2 * c00;
+    let s01 = -w2 * c01;
+    // −A0 K = M (−A0 S) Mᵀ (symmetric)
     let q0 = m00 * s01 + m01 * s11;
     let k00 = (m00 * s00 + m01 * s01) * m00 + q0 * m01;
     let k01 = q0 * m11;
     let k11 = m11 * s11 * m11;
-    let f1 = [
-        -a0 * (k00 * e1[0] + k01 * e2[0]),
-        -a0 * (k00 * e1[1] + k01 * e2[1]),
-        -a0 * (k00 * e1[2] + k01 * e2[2]),
-    ];
-    let f2 = [
-        -a0 * (k01 * e1[0] + k11 * e2[0]),
-        -a0 * (k01 * e1[1] + k11 * e2[1]),
-        -a0 * (k01 * e1[2] + k11 * e2[2]),
-    ];
-    (a0 * w, f1, f2)
+    (a0 * w, k00, k01, k11)
 }
