@@ -60,10 +60,30 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 
 /// `atan2(y, x)` and 1/`s` for an `s` > 0 from the one division atan2 needs anyway (the
 /// bending sweep wants 1/|e| beside each angle; divisions bound its throughput).
+///
+/// With z = N/D (N = num, D = den, or N = num − den, D = num + den above 0.66), the Cephes form
+/// z + z³ P(z²)/Q(z²) (P of degree 4, Q monic of degree 5) is, multiplied out with u = N²,
+/// w = D², N (Q̂ + u P̂)/(D Q̂) for the homogeneous P̂(u, w) = w⁴ P(u/w), Q̂(u, w) = w⁵ Q(u/w):
+/// one reciprocal 1/(D Q̂ s) gives it and 1/s. num and den are first scaled by a power of two
+/// (exact) that brings den into [1, 2), so Q̂ (of degree 10 in D) neither overflows nor underflows.
 #[inline(always)]
 pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
     const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const P: [f64; 5] = [
+        -6.485_021_904_942_025e1,
+        -1.228_866_684_490_136e2,
+        -7.500_855_792_314_705e1,
+        -1.615_753_718_733_365e1,
+        -8.750_608_600_031_904e-1,
+    ];
+    const Q: [f64; 5] = [
+        1.945_506_571_482_614e2,
+        4.853_903_996_359_137e2,
+        4.328_810_604_912_903e2,
+        1.650_270_098_316_988_5e2,
+        2.485_846_490_142_306e1,
+    ];
     let ax = x.abs();
     let ay = y.abs();
     let swap = ay > ax;
@@ -72,32 +92,27 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     // Written as selects, not branches, so that loops over arrays of angles vectorise and the
     // random signs of bending angles cost no mispredictions. atan2(±0, ±0) gives ±0 or ±π.
     let den = if den == 0.0 { 1.0 } else { den };
-    // t = num/den, zb = (num − den)/(num + den) and 1/s from one reciprocal (divisions dominate).
-    let dd = den * (num + den);
-    let rs = 1.0 / (dd * s);
-    let rcp = rs * s;
-    let t = num * (num + den) * rcp;
-    let big = t > 0.66;
-    let zb = (num - den) * den * rcp;
-    let z = if big { zb } else { t };
+    // 2^−e for den = m 2^e (m ∈ [1, 2)), from the exponent bits; the clamp keeps it normal.
+    let e = (den.to_bits() >> 52).min(2045);
+    let sc = f64::from_bits((2046 - e) << 52);
+    let (num, den) = (num * sc, den * sc);
+    let big = num > 0.66 * den;
+    let n = if big { num - den } else { num };
+    let d = if big { num + den } else { den };
     let base = if big { FRAC_PI_4 + 0.5 * MOREBITS } else { 0.0 };
-    let z2 = z * z;
-    let p = (((-8.750_608_600_031_904e-1 * z2 - 1.615_753_718_733_365e1) * z2
-        - 7.500_855_792_314_705e1)
-        * z2
-        - 1.228_866_684_490_136e2)
-        * z2
-        - 6.485_021_904_942_025e1;
-    let q = ((((z2 + 2.485_846_490_142_306e1) * z2 + 1.650_270_098_316_988_5e2) * z2
-        + 4.328_810_604_912_903e2)
-        * z2
-        + 4.853_903_996_359_137e2)
-        * z2
-        + 1.945_506_571_482_614e2;
-    let r = base + (z + z * (z2 * p / q));
+    let u = n * n;
+    let w = d * d;
+    let (w2, w3) = (w * w, w * w * w);
+    let w4 = w2 * w2;
+    let ph = (((P[4] * u + P[3] * w) * u + P[2] * w2) * u + P[1] * w3) * u + P[0] * w4;
+    let qh =
+        ((((u + Q[4] * w) * u + Q[3] * w2) * u + Q[2] * w3) * u + Q[1] * w4) * u + Q[0] * (w4 * w);
+    let dq = d * qh;
+    let rs = 1.0 / (dq * s);
+    let r = base + n * (qh + u * ph) * (rs * s);
     let r = if swap { FRAC_PI_2 + MOREBITS - r } else { r };
     let r = if x < 0.0 { PI + 2.0 * MOREBITS - r } else { r };
-    (r.copysign(y), rs * dd)
+    (r.copysign(y), rs * dq)
 }
 
 /// Wraps an angle difference into (−π, π].

@@ -150,8 +150,6 @@ pub struct CellModel {
     edges: Vec<[u32; 4]>,
     /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
     edge_hot: Vec<[u32; 4]>,
-    /// `edge_hot` as structure of arrays (a, b, t1, t2).
-    edge_v: [Vec<u32>; 4],
     /// The triangles' vertices as structure of arrays (v0, v1, v2).
     tri_v: [Vec<u32>; 3],
     theta_eq: Vec<f64>,
@@ -210,11 +208,9 @@ impl CellModel {
             })
             .collect();
         let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
-        let edge_v = [0, 1, 2, 3].map(|k| edge_hot.iter().map(|e: &[u32; 4]| e[k]).collect());
         let mut m = CellModel {
             params,
             tri_v,
-            edge_v,
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
             tri_ref,
@@ -379,43 +375,42 @@ impl CellModel {
     /// `bending`), from the triangle normals cached by sweep 1.
     fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
-        let ne = self.edge_hot.len();
-        let nt = self.triangles.len();
         let lastv = x.len() - 1;
-        let lastt = nt - 1;
+        let lastt = s.nrm.len() - 1;
         let mut acc = [0.0; LANES];
-        let [va, vb, ta, tb] = &self.edge_v;
-        let (va, vb, ta, tb) = (&va[..ne], &vb[..ne], &ta[..ne], &tb[..ne]);
-        let nrm = &s.nrm[..nt];
-        let th0 = &self.theta_eq[..ne];
-        let [ys, xs, ls] = &mut s.eyxl;
-        let (ys, xs, ls) = (&mut ys[..ne], &mut xs[..ne], &mut ls[..ne]);
-        // Gathers and the dot products first (a loop the compiler vectorises with gathers),
-        // then the angle arithmetic over flat arrays.
-        for j in 0..ne {
-            let xa = x[(va[j] as usize).min(lastv)].0;
-            let xb = x[(vb[j] as usize).min(lastv)].0;
-            let i1 = (ta[j] as usize).min(lastt);
-            let i2 = (tb[j] as usize).min(lastt);
-            let e = sub3(xb, xa);
-            let a = nrm[i1].0;
-            let c = nrm[i2].0;
-            let (a, c) = ([a[0], a[1], a[2]], [c[0], c[1], c[2]]);
-            ys[j] = dot(cross(a, c), e);
-            xs[j] = dot(a, c);
-            ls[j] = dot(e, e);
+        let mut ev = [[0.0; BLOCK]; 3];
+        let mut n1 = [[0.0; BLOCK]; 3];
+        let mut n2 = [[0.0; BLOCK]; 3];
+        let mut en = [0.0; BLOCK];
+        for (b, edges) in self.edge_hot.chunks(BLOCK).enumerate() {
+            let n = edges.len();
+            let r = b * BLOCK..b * BLOCK + n;
+            for (j, e) in edges.iter().enumerate() {
+                let xa = x[(e[0] as usize).min(lastv)].0;
+                let xb = x[(e[1] as usize).min(lastv)].0;
+                let na = s.nrm[(e[2] as usize).min(lastt)].0;
+                let nb = s.nrm[(e[3] as usize).min(lastt)].0;
+                for k in 0..3 {
+                    ev[k][j] = xb[k] - xa[k];
+                    n1[k][j] = na[k];
+                    n2[k][j] = nb[k];
+                }
+            }
+            let th0 = &self.theta_eq[r.clone()];
+            let q = &mut s.q[r];
+            for j in 0..n {
+                let e = [ev[0][j], ev[1][j], ev[2][j]];
+                let a = [n1[0][j], n1[1][j], n1[2][j]];
+                let c = [n2[0][j], n2[1][j], n2[2][j]];
+                // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
+                let l = dot(e, e).sqrt();
+                let (th, il) = atan2_inv(dot(cross(a, c), e), dot(a, c) * l, l);
+                let d = wrap_angle(th - th0[j]);
+                en[j] = kb * d * d;
+                q[j] = 2.0 * kb * d * il;
+            }
+            lane_sum(&mut acc, &en[..n]);
         }
-        let q = &mut s.q[..ne];
-        let en = &mut s.en[..ne];
-        for j in 0..ne {
-            // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
-            let l = ls[j].sqrt();
-            let (th, il) = atan2_inv(ys[j], xs[j] * l, l);
-            let d = wrap_angle(th - th0[j]);
-            en[j] = kb * d * d;
-            q[j] = 2.0 * kb * d * il;
-        }
-        lane_sum(&mut acc, en);
         acc.iter().sum()
     }
 
@@ -655,10 +650,7 @@ struct Scratch {
     /// Per triangle: twice its area and six times its volume contribution.
     at: Vec<f64>,
     vt: Vec<f64>,
-    /// Per edge: bending energy.
-    en: Vec<f64>,
-    /// Per edge: (N1 × N2)·e, N1·N2 and |e|².
-    eyxl: [Vec<f64>; 3],
+
     /// Per triangle: 1/|N|.
     rn: Vec<f64>,
     /// Per triangle: the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 of its edge vectors
@@ -718,10 +710,6 @@ impl Scratch {
         }
         if self.q.len() < ne {
             self.q.resize(ne, 0.0);
-            self.en.resize(ne, 0.0);
-            for v in &mut self.eyxl {
-                v.resize(ne, 0.0);
-            }
         }
     }
     fn clear_acc(&mut self, nv: usize) {
