@@ -21,7 +21,7 @@
 //! energy uses θ − θ^eq wrapped into (−π, π], which moves the atan2 branch cut to where the edge
 //! is folded by π away from its rest angle.
 
-use super::mesh::{cross, dot, scale, sub};
+use super::mesh::{cross, dot, fma, scale, sub};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -104,12 +104,18 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     let w = d * d;
     let (w2, w3) = (w * w, w * w * w);
     let w4 = w2 * w2;
-    let ph = (((P[4] * u + P[3] * w) * u + P[2] * w2) * u + P[1] * w3) * u + P[0] * w4;
-    let qh =
-        ((((u + Q[4] * w) * u + Q[3] * w2) * u + Q[2] * w3) * u + Q[1] * w4) * u + Q[0] * (w4 * w);
+    let ph = fma(P[3], w, P[4] * u);
+    let ph = fma(ph, u, P[2] * w2);
+    let ph = fma(ph, u, P[1] * w3);
+    let ph = fma(ph, u, P[0] * w4);
+    let qh = fma(Q[4], w, u);
+    let qh = fma(qh, u, Q[3] * w2);
+    let qh = fma(qh, u, Q[2] * w3);
+    let qh = fma(qh, u, Q[1] * w4);
+    let qh = fma(qh, u, Q[0] * (w4 * w));
     let dq = d * qh;
     let rs = 1.0 / (dq * s);
-    let r = base + n * (qh + u * ph) * (rs * s);
+    let r = fma(n * fma(u, ph, qh), rs * s, base);
     let r = if swap { FRAC_PI_2 + MOREBITS - r } else { r };
     let r = if x < 0.0 { PI + 2.0 * MOREBITS - r } else { r };
     (r.copysign(y), rs * dq)

@@ -15,7 +15,7 @@
 
 use super::area::AreaParams;
 use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams};
-use super::mesh::{cross, dot, sub, Mesh};
+use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
 use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
 use super::skalak::SkalakParams;
@@ -352,16 +352,16 @@ impl CellModel {
             let x2 = x[(t2[j] as usize).min(last)].0;
             let a = sub3(x1, x0);
             let c = sub3(x2, x0);
-            g11[j] = dot(a, a);
-            g12[j] = dot(a, c);
-            g22[j] = dot(c, c);
-            let nv = cross(a, c);
-            let n2 = dot(nv, nv);
+            g11[j] = dot_f(a, a);
+            g12[j] = dot_f(a, c);
+            g22[j] = dot_f(c, c);
+            let nv = cross_f(a, c);
+            let n2 = dot_f(nv, nv);
             let r = 1.0 / n2.sqrt();
             nrm[j] = Acc([nv[0], nv[1], nv[2], 0.0]);
             rn[j] = r;
             at[j] = n2 * r;
-            vt[j] = (x0[0] - xr[0]) * nv[0] + (x0[1] - xr[1]) * nv[1] + (x0[2] - xr[2]) * nv[2];
+            vt[j] = dot_f(sub3(x0, xr), nv);
         }
         lane_sum(&mut acc_a, at);
         lane_sum(&mut acc_v, vt);
@@ -403,11 +403,12 @@ impl CellModel {
                 let a = [n1[0][j], n1[1][j], n1[2][j]];
                 let c = [n2[0][j], n2[1][j], n2[2][j]];
                 // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
-                let l = dot(e, e).sqrt();
-                let (th, il) = atan2_inv(dot(cross(a, c), e), dot(a, c) * l, l);
+                let l = dot_f(e, e).sqrt();
+                let (th, il) = atan2_inv(dot_f(cross_f(a, c), e), dot_f(a, c) * l, l);
                 let d = wrap_angle(th - th0[j]);
-                en[j] = kb * d * d;
-                q[j] = 2.0 * kb * d * il;
+                let kd = kb * d;
+                en[j] = kd * d;
+                q[j] = 2.0 * kd * il;
             }
             lane_sum(&mut acc, &en[..n]);
         }
@@ -520,18 +521,18 @@ impl CellModel {
                 }
                 if AREA {
                     let h = ht * rn[j];
-                    c11 -= h * g22;
-                    c12 += h * g12;
-                    c22 -= h * g11;
+                    c11 = fma(-h, g22, c11);
+                    c12 = fma(h, g12, c12);
+                    c22 = fma(-h, g11, c22);
                 }
                 if BEND {
                     let (q01, q02, q12) = (qe[0][j], qe[1][j], qe[2][j]);
                     let (h1, h2) = (g11 - g12, g22 - g12);
-                    let b1 = -q01 * g12 + q02 * g22 - q12 * h2;
-                    let b2 = q01 * g11 - q02 * g12 - q12 * h1;
+                    let b1 = fma(q02, g22, -fma(q01, g12, q12 * h2));
+                    let b2 = fma(q01, g11, -fma(q02, g12, q12 * h1));
                     let r2 = rn[j] * rn[j];
-                    y1 += b1 * r2;
-                    y2 += b2 * r2;
+                    y1 = fma(b1, r2, y1);
+                    y2 = fma(b2, r2, y2);
                 }
                 co[0][j] = c11;
                 co[1][j] = c12;
@@ -555,15 +556,16 @@ impl CellModel {
                 let mut f2 = [0.0; 4];
                 let mut f0 = [0.0; 4];
                 for k in 0..4 {
-                    f1[k] = c11 * e1[k] + c12 * e2[k];
-                    f2[k] = c12 * e1[k] + c22 * e2[k];
-                    if VOL || BEND {
-                        f1[k] += y1 * nv[k];
-                        f2[k] += y2 * nv[k];
-                    }
+                    let (z1, z2) = if VOL || BEND {
+                        (y1 * nv[k], y2 * nv[k])
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    f1[k] = fma(c11, e1[k], fma(c12, e2[k], z1));
+                    f2[k] = fma(c12, e1[k], fma(c22, e2[k], z2));
                     f0[k] = -f1[k] - f2[k];
                     if VOL {
-                        f0[k] += gs * nv[k];
+                        f0[k] = fma(gs, nv[k], f0[k]);
                     }
                 }
                 acc_v[i[0]].add(f0);

@@ -372,10 +372,6 @@ pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 #[inline(always)]
-pub(crate) fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-#[inline(always)]
 pub(crate) fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
@@ -389,6 +385,30 @@ pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
+    ]
+}
+/// a b + c, fused (one rounding) where the target has FMA, else plain: the force sweeps use it
+/// to halve their additions; `mul_add` without hardware FMA would be a slow libm call.
+#[inline(always)]
+pub(crate) fn fma(a: f64, b: f64, c: f64) -> f64 {
+    if cfg!(target_feature = "fma") {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+/// `dot` with fused multiply-adds (the force sweeps; `dot` stays plain for `energies`).
+#[inline(always)]
+pub(crate) fn dot_f(a: [f64; 3], b: [f64; 3]) -> f64 {
+    fma(a[0], b[0], fma(a[1], b[1], a[2] * b[2]))
+}
+/// `cross` with fused multiply-adds.
+#[inline(always)]
+pub(crate) fn cross_f(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        fma(a[1], b[2], -(a[2] * b[1])),
+        fma(a[2], b[0], -(a[0] * b[2])),
+        fma(a[0], b[1], -(a[1] * b[0])),
     ]
 }
 #[inline(always)]

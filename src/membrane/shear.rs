@@ -11,7 +11,7 @@
 //! D_m is written in an orthonormal frame of the reference triangle whose first axis is the edge
 //! x1 − x0, so D_m and its inverse are upper triangular: only (m00, m01, m11) are stored.
 
-use super::mesh::{cross, dot, sub};
+use super::mesh::{cross, dot, fma, sub};
 
 /// An in-plane hyperelastic law: energy per reference area as a function of the strain invariants.
 pub trait StrainEnergy {
@@ -87,19 +87,19 @@ pub fn triangle_stress<S: StrainEnergy>(
     let (m00, m01, m11, a0) = (r[0], r[1], r[2], r[3]);
     // C = Mᵀ G M with M upper triangular.
     let c00 = m00 * m00 * g11;
-    let c01 = m00 * (m01 * g11 + m11 * g12);
-    let c11 = m01 * m01 * g11 + 2.0 * m01 * m11 * g12 + m11 * m11 * g22;
+    let c01 = m00 * fma(m01, g11, m11 * g12);
+    let c11 = fma(m01 * m01, g11, fma(2.0 * m01 * m11, g12, m11 * m11 * g22));
     let i1 = c00 + c11 - 2.0;
-    let i2 = c00 * c11 - c01 * c01 - 1.0;
+    let i2 = fma(c00, c11, -fma(c01, c01, 1.0));
     let (w, w1, w2) = law.density(i1, i2);
     // −A0 S/2 with S = 2 w1 I + 2 w2 adj(C).
     let (w1, w2) = (-2.0 * a0 * w1, -2.0 * a0 * w2);
-    let s00 = w1 + w2 * c11;
-    let s11 = w1 + w2 * c00;
+    let s00 = fma(w2, c11, w1);
+    let s11 = fma(w2, c00, w1);
     let s01 = -w2 * c01;
     // −A0 K = M (−A0 S) Mᵀ (symmetric)
-    let q0 = m00 * s01 + m01 * s11;
-    let k00 = (m00 * s00 + m01 * s01) * m00 + q0 * m01;
+    let q0 = fma(m00, s01, m01 * s11);
+    let k00 = fma(fma(m00, s00, m01 * s01), m00, q0 * m01);
     let k01 = q0 * m11;
     let k11 = m11 * s11 * m11;
     (a0 * w, k00, k01, k11)
