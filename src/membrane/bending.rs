@@ -70,20 +70,8 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
     const MOREBITS: f64 = 6.123_233_995_736_766e-17;
-    const P: [f64; 5] = [
-        -6.485_021_904_942_025e1,
-        -1.228_866_684_490_136e2,
-        -7.500_855_792_314_705e1,
-        -1.615_753_718_733_365e1,
-        -8.750_608_600_031_904e-1,
-    ];
-    const Q: [f64; 5] = [
-        1.945_506_571_482_614e2,
-        4.853_903_996_359_137e2,
-        4.328_810_604_912_903e2,
-        1.650_270_098_316_988_5e2,
-        2.485_846_490_142_306e1,
-    ];
+    const P: [f64; 5] = ATAN_P;
+    const Q: [f64; 5] = ATAN_Q;
     let ax = x.abs();
     let ay = y.abs();
     let swap = ay > ax;
@@ -120,6 +108,23 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     let r = if x < 0.0 { PI + 2.0 * MOREBITS - r } else { r };
     (r.copysign(y), rs * dq)
 }
+
+/// Cephes atan numerator P(z²), constant term first.
+pub(crate) const ATAN_P: [f64; 5] = [
+    -6.485_021_904_942_025e1,
+    -1.228_866_684_490_136e2,
+    -7.500_855_792_314_705e1,
+    -1.615_753_718_733_365e1,
+    -8.750_608_600_031_904e-1,
+];
+/// Cephes atan denominator Q(z²) (monic, degree 5), constant term first.
+pub(crate) const ATAN_Q: [f64; 5] = [
+    1.945_506_571_482_614e2,
+    4.853_903_996_359_137e2,
+    4.328_810_604_912_903e2,
+    1.650_270_098_316_988_5e2,
+    2.485_846_490_142_306e1,
+];
 
 /// Wraps an angle difference into (−π, π].
 #[inline(always)]

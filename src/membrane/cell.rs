@@ -14,7 +14,7 @@
 //! slice), bit-identical for any thread count.
 
 use super::area::AreaParams;
-use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams};
+use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_P, ATAN_Q};
 use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
 use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
@@ -150,6 +150,8 @@ pub struct CellModel {
     edges: Vec<[u32; 4]>,
     /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
     edge_hot: Vec<[u32; 4]>,
+    /// `edge_hot` as structure of arrays (a, b, t1, t2), for the vector kernel's index loads.
+    edge_v: [Vec<u32>; 4],
     /// The triangles' vertices as structure of arrays (v0, v1, v2).
     tri_v: [Vec<u32>; 3],
     theta_eq: Vec<f64>,
@@ -208,8 +210,10 @@ impl CellModel {
             })
             .collect();
         let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
+        let edge_v = [0, 1, 2, 3].map(|k| edge_hot.iter().map(|e| e[k]).collect::<Vec<u32>>());
         let mut m = CellModel {
             params,
+            edge_v,
             tri_v,
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
@@ -374,17 +378,33 @@ impl CellModel {
     /// Sweep 2: the bending energy, and per edge q = 2√3 κ_B (θ − θ^eq)/|e| (formulas in
     /// `bending`), from the triangle normals cached by sweep 1.
     fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
+        self.bending_sweep_with(x, s, true)
+    }
+
+    /// `bending_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    fn bending_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
+        let mut acc = [0.0; LANES];
+        let mut start = 0;
+        #[cfg(target_arch = "x86_64")]
+        if simd && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked above), which the kernel requires.
+            let (e, done) =
+                unsafe { bending_avx512(x, &s.nrm, &self.edge_v, &self.theta_eq, &mut s.q, kb) };
+            acc = e;
+            start = done;
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
         let lastv = x.len() - 1;
         let lastt = s.nrm.len() - 1;
-        let mut acc = [0.0; LANES];
         let mut ev = [[0.0; BLOCK]; 3];
         let mut n1 = [[0.0; BLOCK]; 3];
         let mut n2 = [[0.0; BLOCK]; 3];
         let mut en = [0.0; BLOCK];
-        for (b, edges) in self.edge_hot.chunks(BLOCK).enumerate() {
+        for (b, edges) in self.edge_hot[start..].chunks(BLOCK).enumerate() {
             let n = edges.len();
-            let r = b * BLOCK..b * BLOCK + n;
+            let r = start + b * BLOCK..start + b * BLOCK + n;
             for (j, e) in edges.iter().enumerate() {
                 let xa = x[(e[0] as usize).min(lastv)].0;
                 let xb = x[(e[1] as usize).min(lastv)].0;
@@ -625,6 +645,153 @@ impl CellModel {
     }
 }
 
+/// The bending sweep (see `CellModel::bending_sweep_with`) over the first ⌊ne/8⌋·8 edges,
+/// eight per step with AVX-512: the vertex and normal gathers straight into registers (the
+/// portable loop must store them to block buffers, and LLVM does not vectorise the gathers of
+/// this loop), and 1/|e| and the atan2 reciprocal from the 14-bit estimates refined by two Newton
+/// steps (relative error ~1e-16, as the divisions) instead of the divider. The atan2 is that of
+/// `bending::atan2_inv`. Returns the energy's eight lane sums and the number of edges done; q
+/// of those edges is written to `q`.
+///
+/// # Safety
+/// The CPU must support AVX-512F. Every index is clamped to its array before a gather (as the
+/// portable loop's `min`), so no gather reads outside `x` or `nrm`; the edge arrays, `theta_eq`
+/// and `q` are read and written below the shortest of their lengths only.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn bending_avx512(
+    x: &[Acc],
+    nrm: &[Acc],
+    ev: &[Vec<u32>; 4],
+    theta_eq: &[f64],
+    q: &mut [f64],
+    kb: f64,
+) -> ([f64; LANES], usize) {
+    use std::arch::x86_64::*;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    let ne = ev
+        .iter()
+        .map(|v| v.len())
+        .chain([theta_eq.len(), q.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = ne / 8 * 8;
+    if n8 == 0 || x.is_empty() || nrm.is_empty() {
+        return ([0.0; LANES], 0);
+    }
+    let xp = x.as_ptr() as *const f64;
+    let np = nrm.as_ptr() as *const f64;
+    let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let tmax = _mm256_set1_epi32((nrm.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let c = |v: f64| _mm512_set1_pd(v);
+    let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
+    let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
+    let ld = |v: &Vec<u32>, j: usize, max: __m256i| {
+        // Clamped, then ×4: the index of the first f64 of an `Acc`.
+        _mm256_slli_epi32::<2>(_mm256_min_epu32(
+            _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
+            max,
+        ))
+    };
+    let gather3 = |p: *const f64, i: __m256i| {
+        [
+            _mm512_i32gather_pd::<8>(i, p),
+            _mm512_i32gather_pd::<8>(i, p.add(1)),
+            _mm512_i32gather_pd::<8>(i, p.add(2)),
+        ]
+    };
+    let sign = _mm512_castpd_si512(c(-0.0));
+    let mut eacc = _mm512_setzero_pd();
+    let mut j = 0;
+    while j < n8 {
+        let xa = gather3(xp, ld(&ev[0], j, vmax));
+        let xb = gather3(xp, ld(&ev[1], j, vmax));
+        let a = gather3(np, ld(&ev[2], j, tmax));
+        let b = gather3(np, ld(&ev[3], j, tmax));
+        let e = [0, 1, 2].map(|k| _mm512_sub_pd(xb[k], xa[k]));
+        let cr = [
+            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
+            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
+            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
+        ];
+        let dot = |u: &[__m512d; 3], v: &[__m512d; 3]| {
+            _mm512_fmadd_pd(
+                u[0],
+                v[0],
+                _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
+            )
+        };
+        let y = dot(&cr, &e);
+        let l2 = dot(&e, &e);
+        // 1/|e| by two Newton steps from the estimate: il ← il (3/2 − (l2/2) il²).
+        let h = _mm512_mul_pd(c(0.5), l2);
+        let mut il = _mm512_rsqrt14_pd(l2);
+        for _ in 0..2 {
+            il = _mm512_mul_pd(il, _mm512_fnmadd_pd(h, _mm512_mul_pd(il, il), c(1.5)));
+        }
+        let xx = _mm512_mul_pd(dot(&a, &b), _mm512_mul_pd(l2, il));
+        // atan2(y, xx) as in `atan2_inv`, selects as masks.
+        let ax = _mm512_abs_pd(xx);
+        let ay = _mm512_abs_pd(y);
+        let swap = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(ay, ax);
+        let num = _mm512_mask_blend_pd(swap, ay, ax);
+        let den = _mm512_mask_blend_pd(swap, ax, ay);
+        let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(den, c(0.0));
+        let den = _mm512_mask_blend_pd(zero, den, c(1.0));
+        let ex = _mm512_sub_pd(c(0.0), _mm512_getexp_pd(den));
+        let num = _mm512_scalef_pd(num, ex);
+        let den = _mm512_scalef_pd(den, ex);
+        let big = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(num, _mm512_mul_pd(c(0.66), den));
+        let n = _mm512_mask_blend_pd(big, num, _mm512_sub_pd(num, den));
+        let d = _mm512_mask_blend_pd(big, den, _mm512_add_pd(num, den));
+        let base = _mm512_maskz_mov_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
+        let u = _mm512_mul_pd(n, n);
+        let w = _mm512_mul_pd(d, d);
+        let w2 = _mm512_mul_pd(w, w);
+        let w3 = _mm512_mul_pd(w2, w);
+        let w4 = _mm512_mul_pd(w2, w2);
+        let w5 = _mm512_mul_pd(w4, w);
+        let ph = _mm512_fmadd_pd(p3, w, _mm512_mul_pd(p4, u));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p2, w2));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p1, w3));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p0, w4));
+        let qh = _mm512_fmadd_pd(q4, w, u);
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q3, w2));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q2, w3));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q1, w4));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q0, w5));
+        let dq = _mm512_mul_pd(d, qh);
+        // 1/dq by two Newton steps from the estimate: rs ← rs (2 − dq rs).
+        let mut rs = _mm512_rcp14_pd(dq);
+        for _ in 0..2 {
+            rs = _mm512_mul_pd(rs, _mm512_fnmadd_pd(dq, rs, c(2.0)));
+        }
+        let r = _mm512_fmadd_pd(_mm512_mul_pd(n, _mm512_fmadd_pd(u, ph, qh)), rs, base);
+        let r = _mm512_mask_sub_pd(r, swap, c(FRAC_PI_2 + MOREBITS), r);
+        let neg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(xx, c(0.0));
+        let r = _mm512_mask_sub_pd(r, neg, c(PI + 2.0 * MOREBITS), r);
+        let th = _mm512_castsi512_pd(_mm512_or_si512(
+            _mm512_castpd_si512(r),
+            _mm512_and_si512(_mm512_castpd_si512(y), sign),
+        ));
+        // d = θ − θ^eq wrapped into (−π, π].
+        let dth = _mm512_sub_pd(th, _mm512_loadu_pd(theta_eq.as_ptr().add(j)));
+        let hi = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(dth, c(PI));
+        let lo = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(dth, c(-PI));
+        let dth = _mm512_mask_sub_pd(dth, hi, dth, c(2.0 * PI));
+        let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
+        let kd = _mm512_mul_pd(c(kb), dth);
+        eacc = _mm512_fmadd_pd(kd, dth, eacc);
+        let qv = _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il);
+        _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
+        j += 8;
+    }
+    let mut out = [0.0; LANES];
+    _mm512_storeu_pd(out.as_mut_ptr(), eacc);
+    (out, n8)
+}
+
 /// Triangles or edges per block of the force sweeps (the block buffers stay in L1).
 const BLOCK: usize = 64;
 /// Partial sums per reduction: fixed, so energies do not depend on the vector width.
@@ -782,5 +949,55 @@ impl CellSet {
     /// Adds the forces of all cells into `f` and returns the total energy (see `batch_forces`).
     pub fn forces(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         batch_forces(&self.model, x, f, &mut self.cell_energy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::membrane::mesh::perturb_positions;
+
+    /// q and energy of the bending sweep on `x`, with or without the vector kernel.
+    fn bending_q(model: &CellModel, x: &[[f64; 3]], simd: bool) -> (Vec<f64>, f64) {
+        let mut s = Scratch::default();
+        s.prepare(model.triangles.len(), model.edges.len());
+        let mut xs = Vec::new();
+        load_positions(&mut xs, x);
+        model.normal_sweep(&xs, &mut s);
+        let e = model.bending_sweep_with(&xs, &mut s, simd);
+        (s.q[..model.edges.len()].to_vec(), e)
+    }
+
+    #[test]
+    fn bending_kernel_matches_portable_loop() {
+        // Setup: a perturbed r = 9 cell (n = 9, 2430 edges: 303 vector steps and a tail of 6)
+        // and a sphere (n = 2) squashed into a pancake whose rim edges fold to |θ| near π (the
+        // atan2 quadrants and the wrap). Reference: the portable loop, the same formulas with
+        // divisions where the kernel refines 14-bit estimates by two Newton steps: each q and
+        // the energy agree to a few ulp of the angle, so 1e-12 of the largest |q| (resp.
+        // relative 1e-12) is generous and still far below any modelling error. On a CPU
+        // without AVX-512 both runs take the portable loop.
+        let rbc = Mesh::rbc(9.0, 9);
+        let mut x1 = rbc.positions.clone();
+        perturb_positions(&mut x1, 0.1 * rbc.mean_edge_length(), 3);
+        let sphere = Mesh::sphere(1.0, 2);
+        let mut x2 = Mesh::ellipsoid([1.0, 1.0, 0.004], 2).positions;
+        perturb_positions(&mut x2, 0.0003, 21);
+        for (mesh, x) in [(&rbc, &x1), (&sphere, &x2)] {
+            let model = CellModel::new(mesh, MembraneParams::default());
+            let (qv, ev) = bending_q(&model, x, true);
+            let (qp, ep) = bending_q(&model, x, false);
+            let qmax = qp.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = qv
+                .iter()
+                .zip(&qp)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            println!(
+                "kernel vs portable: max |Δq| {:.1e} of max |q|",
+                worst / qmax
+            );
+            assert!(worst <= 1e-12 * qmax, "q differs by {worst:e} of {qmax:e}");
+            assert!((ev - ep).abs() <= 1e-12 * ep.abs(), "energy {ev} vs {ep}");
+        }
     }
 }
