@@ -41,6 +41,8 @@ impl StrainEnergy for SkalakParams {
         let ks = self.kappa_s;
         let ka = self.kappa_alpha;
         let w = ks / 12.0 * (i1 * i1 + 2.0 * i1 - 2.0 * i2) + ka / 12.0 * i2 * i2;
-        (w, ks * (i1 + 1.0) / 6.0, (ka * i2 - ks) / 6.0)
+        // Constant quotients first: a division per triangle bounded the force sweep.
+        let (k6, a6) = (ks / 6.0, ka / 6.0);
+        (w, k6 * (i1 + 1.0), a6 * i2 - k6)
     }
 }
