@@ -337,20 +337,39 @@ impl CellModel {
     /// returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
+        self.normal_sweep_with(x, s, true)
+    }
+
+    /// `normal_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    fn normal_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> (f64, f64) {
         let xr = x[0].0;
         let last = x.len() - 1;
         let nt = self.triangles.len();
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
+        let mut start = 0;
+        #[cfg(target_arch = "x86_64")]
+        if simd && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked above), which the kernel requires.
+            (acc_a, acc_v, start) =
+                unsafe { normal_avx512(x, &self.tri_v, &mut s.metric, &mut s.nrm, &mut s.rn) };
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
         let [t0, t1, t2] = &self.tri_v;
         let [g11, g12, g22] = &mut s.metric;
-        let (g11, g12, g22) = (&mut g11[..nt], &mut g12[..nt], &mut g22[..nt]);
-        let nrm = &mut s.nrm[..nt];
-        let rn = &mut s.rn[..nt];
-        let at = &mut s.at[..nt];
-        let vt = &mut s.vt[..nt];
-        let (t0, t1, t2) = (&t0[..nt], &t1[..nt], &t2[..nt]);
-        for j in 0..nt {
+        let r = start..nt;
+        let (g11, g12, g22) = (
+            &mut g11[r.clone()],
+            &mut g12[r.clone()],
+            &mut g22[r.clone()],
+        );
+        let nrm = &mut s.nrm[r.clone()];
+        let rn = &mut s.rn[r.clone()];
+        let at = &mut s.at[r.clone()];
+        let vt = &mut s.vt[r.clone()];
+        let (t0, t1, t2) = (&t0[r.clone()], &t1[r.clone()], &t2[r]);
+        for j in 0..nt - start {
             let x0 = x[(t0[j] as usize).min(last)].0;
             let x1 = x[(t1[j] as usize).min(last)].0;
             let x2 = x[(t2[j] as usize).min(last)].0;
@@ -792,6 +811,106 @@ unsafe fn bending_avx512(
     (out, n8)
 }
 
+/// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
+/// eight per step with AVX-512: vertex gathers into registers, 1/|N| from the 14-bit estimate
+/// refined by two Newton steps instead of a square root and a division, the normals scattered
+/// into their padded slots, and the area and volume sums kept in registers. Returns the eight
+/// lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
+///
+/// # Safety
+/// The CPU must support AVX-512F. Every vertex index is clamped to `x` before a gather (as the
+/// portable loop's `min`); all writes go to indices below the shortest output length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn normal_avx512(
+    x: &[Acc],
+    tri_v: &[Vec<u32>; 3],
+    metric: &mut [Vec<f64>; 3],
+    nrm: &mut [Acc],
+    rn: &mut [f64],
+) -> ([f64; LANES], [f64; LANES], usize) {
+    use std::arch::x86_64::*;
+    let nt = tri_v
+        .iter()
+        .map(|v| v.len())
+        .chain(metric.iter().map(|v| v.len()))
+        .chain([nrm.len(), rn.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = nt / 8 * 8;
+    if n8 == 0 || x.is_empty() {
+        return ([0.0; LANES], [0.0; LANES], 0);
+    }
+    let c = |v: f64| _mm512_set1_pd(v);
+    let xp = x.as_ptr() as *const f64;
+    let np = nrm.as_mut_ptr() as *mut f64;
+    let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let ld = |v: &Vec<u32>, j: usize| {
+        // Clamped, then ×4: the index of the first f64 of an `Acc`.
+        _mm256_slli_epi32::<2>(_mm256_min_epu32(
+            _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
+            vmax,
+        ))
+    };
+    let gather3 = |i: __m256i| {
+        [
+            _mm512_i32gather_pd::<8>(i, xp),
+            _mm512_i32gather_pd::<8>(i, xp.add(1)),
+            _mm512_i32gather_pd::<8>(i, xp.add(2)),
+        ]
+    };
+    let dot = |u: &[__m512d; 3], v: &[__m512d; 3]| {
+        _mm512_fmadd_pd(
+            u[0],
+            v[0],
+            _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
+        )
+    };
+    let xr = [c(x[0].0[0]), c(x[0].0[1]), c(x[0].0[2])];
+    // Slot of lane k's normal in `nrm`, in f64s: 4 k.
+    let slot = _mm256_slli_epi32::<2>(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    let [g11, g12, g22] = metric;
+    let mut acc_a = _mm512_setzero_pd();
+    let mut acc_v = _mm512_setzero_pd();
+    let mut j = 0;
+    while j < n8 {
+        let x0 = gather3(ld(&tri_v[0], j));
+        let x1 = gather3(ld(&tri_v[1], j));
+        let x2 = gather3(ld(&tri_v[2], j));
+        let a = [0, 1, 2].map(|k| _mm512_sub_pd(x1[k], x0[k]));
+        let b = [0, 1, 2].map(|k| _mm512_sub_pd(x2[k], x0[k]));
+        _mm512_storeu_pd(g11.as_mut_ptr().add(j), dot(&a, &a));
+        _mm512_storeu_pd(g12.as_mut_ptr().add(j), dot(&a, &b));
+        _mm512_storeu_pd(g22.as_mut_ptr().add(j), dot(&b, &b));
+        let nv = [
+            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
+            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
+            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
+        ];
+        let n2 = dot(&nv, &nv);
+        // 1/|N| by two Newton steps from the estimate: r ← r (3/2 − (n2/2) r²).
+        let h = _mm512_mul_pd(c(0.5), n2);
+        let mut r = _mm512_rsqrt14_pd(n2);
+        for _ in 0..2 {
+            r = _mm512_mul_pd(r, _mm512_fnmadd_pd(h, _mm512_mul_pd(r, r), c(1.5)));
+        }
+        _mm512_storeu_pd(rn.as_mut_ptr().add(j), r);
+        acc_a = _mm512_fmadd_pd(n2, r, acc_a);
+        let y0 = [0, 1, 2].map(|k| _mm512_sub_pd(x0[k], xr[k]));
+        acc_v = _mm512_add_pd(acc_v, dot(&y0, &nv));
+        let base = np.add(4 * j);
+        for (k, v) in nv.iter().enumerate() {
+            _mm512_i32scatter_pd::<8>(base.add(k), slot, *v);
+        }
+        j += 8;
+    }
+    let mut a = [0.0; LANES];
+    let mut v = [0.0; LANES];
+    _mm512_storeu_pd(a.as_mut_ptr(), acc_a);
+    _mm512_storeu_pd(v.as_mut_ptr(), acc_v);
+    (a, v, n8)
+}
+
 /// Triangles or edges per block of the force sweeps (the block buffers stay in L1).
 const BLOCK: usize = 64;
 /// Partial sums per reduction: fixed, so energies do not depend on the vector width.
@@ -957,26 +1076,37 @@ mod tests {
     use super::*;
     use crate::membrane::mesh::perturb_positions;
 
-    /// q and energy of the bending sweep on `x`, with or without the vector kernel.
-    fn bending_q(model: &CellModel, x: &[[f64; 3]], simd: bool) -> (Vec<f64>, f64) {
+    /// The normal sweep's (A, V) and the bending sweep's q and energy on `x`, with or without
+    /// the vector kernels, and the largest relative difference of the cached 1/|N| and metric.
+    fn sweeps(model: &CellModel, x: &[[f64; 3]], simd: bool) -> (f64, f64, Vec<f64>, f64, Scratch) {
         let mut s = Scratch::default();
         s.prepare(model.triangles.len(), model.edges.len());
         let mut xs = Vec::new();
         load_positions(&mut xs, x);
-        model.normal_sweep(&xs, &mut s);
+        let (a, v) = model.normal_sweep_with(&xs, &mut s, simd);
         let e = model.bending_sweep_with(&xs, &mut s, simd);
-        (s.q[..model.edges.len()].to_vec(), e)
+        (a, v, s.q[..model.edges.len()].to_vec(), e, s)
+    }
+
+    /// Largest |a − b| over the largest |b|.
+    fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+        let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |w, (x, y)| w.max((x - y).abs()))
+            / m
     }
 
     #[test]
-    fn bending_kernel_matches_portable_loop() {
-        // Setup: a perturbed r = 9 cell (n = 9, 2430 edges: 303 vector steps and a tail of 6)
-        // and a sphere (n = 2) squashed into a pancake whose rim edges fold to |θ| near π (the
-        // atan2 quadrants and the wrap). Reference: the portable loop, the same formulas with
-        // divisions where the kernel refines 14-bit estimates by two Newton steps: each q and
-        // the energy agree to a few ulp of the angle, so 1e-12 of the largest |q| (resp.
-        // relative 1e-12) is generous and still far below any modelling error. On a CPU
-        // without AVX-512 both runs take the portable loop.
+    fn vector_kernels_match_portable_loops() {
+        // Setup: a perturbed r = 9 cell (n = 9, 1620 triangles and 2430 edges: vector steps
+        // and tails of 4 and 6) and a sphere (n = 2) squashed into a pancake whose rim edges
+        // fold to |θ| near π (the atan2 quadrants and the wrap). Reference: the portable loops,
+        // the same formulas with divisions and square roots where the kernels refine 14-bit
+        // estimates by two Newton steps: every cached value, q, A, V and the energy agree to a
+        // few ulp, so 1e-12 of the largest value (resp. relative 1e-12) is generous and still
+        // far below any modelling error. On a CPU without AVX-512 both runs take the portable
+        // loops.
         let rbc = Mesh::rbc(9.0, 9);
         let mut x1 = rbc.positions.clone();
         perturb_positions(&mut x1, 0.1 * rbc.mean_edge_length(), 3);
@@ -985,18 +1115,21 @@ mod tests {
         perturb_positions(&mut x2, 0.0003, 21);
         for (mesh, x) in [(&rbc, &x1), (&sphere, &x2)] {
             let model = CellModel::new(mesh, MembraneParams::default());
-            let (qv, ev) = bending_q(&model, x, true);
-            let (qp, ep) = bending_q(&model, x, false);
-            let qmax = qp.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let worst = qv
-                .iter()
-                .zip(&qp)
-                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-            println!(
-                "kernel vs portable: max |Δq| {:.1e} of max |q|",
-                worst / qmax
-            );
-            assert!(worst <= 1e-12 * qmax, "q differs by {worst:e} of {qmax:e}");
+            let (av, vv, qv, ev, sv) = sweeps(&model, x, true);
+            let (ap, vp, qp, ep, sp) = sweeps(&model, x, false);
+            let nt = model.triangles.len();
+            let flat = |s: &Scratch| -> Vec<f64> { s.nrm[..nt].iter().flat_map(|n| n.0).collect() };
+            let mut worst = rel_diff(&flat(&sv), &flat(&sp));
+            worst = worst.max(rel_diff(&sv.rn[..nt], &sp.rn[..nt]));
+            for k in 0..3 {
+                worst = worst.max(rel_diff(&sv.metric[k][..nt], &sp.metric[k][..nt]));
+            }
+            println!("kernel vs portable: normal sweep {worst:.1e}");
+            assert!(worst <= 1e-12, "normal sweep caches differ by {worst:e}");
+            assert!((av - ap).abs() <= 1e-12 * ap && (vv - vp).abs() <= 1e-12 * vp.abs());
+            let worst = rel_diff(&qv, &qp);
+            println!("kernel vs portable: max |Δq| {worst:.1e} of max |q|");
+            assert!(worst <= 1e-12, "q differs by {worst:e} of the largest |q|");
             assert!((ev - ep).abs() <= 1e-12 * ep.abs(), "energy {ev} vs {ep}");
         }
     }
