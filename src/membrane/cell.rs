@@ -523,7 +523,10 @@ impl CellModel {
         let p6 = if VOL { pressure / 6.0 } else { 0.0 };
         let gs = -3.0 * p6;
         let [m00, m01, m11, a0] = &self.tri_ref;
-        let last = x.len() - 1;
+        // One length for the positions and the accumulators, so that the clamped indices
+        // below need no further bounds checks.
+        let n_v = self.n_vertices;
+        let (x, last) = (&x[..n_v], n_v.saturating_sub(1));
         for (b, (tris, tedges)) in self
             .triangles
             .chunks(BLOCK)
@@ -583,7 +586,7 @@ impl CellModel {
                 lane_sum(&mut acc, &en[..n]);
             }
             let nrm = &s.nrm[r];
-            let acc_v = &mut s.acc[..];
+            let acc_v = &mut s.acc[..n_v];
             for (j, t) in tris.iter().enumerate() {
                 let i = [0, 1, 2].map(|k| (t[k] as usize).min(last));
                 let p0 = x[i[0]].0;
