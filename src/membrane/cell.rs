@@ -4,14 +4,17 @@
 //! E = E_S + E_B + E_A + E_V (eq. 1 of Krüger, Gross, Raabe & Varnik 2013, with eqs. 2, 4, 5, 6;
 //! each term's energy and source is stated in its own module: `skalak`, `neohookean`, `bending`,
 //! `area`, `volume`). Forces are F_v = −∂E/∂x_v. A first sweep over the triangles caches their
-//! normals and sums A and V (the global penalties need the totals before any force); a sweep
-//! over the edges computes the bending energy and one scalar per edge from the cached normals;
-//! a second triangle sweep computes all forces together (bending acts along each triangle's
-//! normal, so its edges' scalars become three weights per triangle). A modulus of 0 removes its
-//! term from the work entirely. `energies` is an independent, plain evaluation of the same energies (libm atan2,
-//! no caching) that the tests differentiate numerically. `batch_forces` evaluates many cells sharing one
-//! reference mesh in parallel (rayon, one task per cell, each cell writing only its own force
-//! slice), bit-identical for any thread count.
+//! normals and metrics and sums A and V (the global penalties need the totals before any
+//! force); a sweep over the edges computes the bending energy and one scalar per edge from the
+//! cached normals; a second triangle sweep computes all forces together (bending acts along each
+//! triangle's normal, so its edges' scalars become three weights per triangle). A modulus of 0
+//! removes its term from the work entirely. On CPUs with AVX-512 the first two sweeps run as
+//! eight-lane kernels (`normal_avx512`, `bending_avx512`; the portable loops are the fallback and
+//! the tails, and a test holds both to round-off). `energies` is an independent, plain evaluation
+//! of the same energies (libm atan2, no caching, no fused multiply-adds) that the tests
+//! differentiate numerically. `batch_forces` evaluates many cells sharing one reference mesh in
+//! parallel (rayon, one task per cell, each cell writing only its own force slice),
+//! bit-identical for any thread count.
 
 use super::area::AreaParams;
 use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_P, ATAN_Q};
@@ -148,9 +151,8 @@ pub struct CellModel {
     tri_edges: Vec<[u32; 3]>,
     /// Per edge: [a, b, c, d] with triangles (a, b, c) and (b, a, d).
     edges: Vec<[u32; 4]>,
-    /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
-    edge_hot: Vec<[u32; 4]>,
-    /// `edge_hot` as structure of arrays (a, b, t1, t2), for the vector kernel's index loads.
+    /// Per edge as structure of arrays: a, b, t1, t2, with t1 the triangle containing a → b and
+    /// t2 the one containing b → a.
     edge_v: [Vec<u32>; 4],
     /// The triangles' vertices as structure of arrays (v0, v1, v2).
     tri_v: [Vec<u32>; 3],
@@ -175,11 +177,10 @@ impl CellModel {
             .iter()
             .map(|e| [e.v[0], e.v[1], e.opp[0], e.opp[1]])
             .collect();
-        let edge_hot: Vec<[u32; 4]> = reference
-            .edges
-            .iter()
-            .map(|e| [e.v[0], e.v[1], e.tri[0], e.tri[1]])
-            .collect();
+        let edge_v = [0, 1, 2, 3].map(|k| {
+            let e = |e: &super::mesh::Edge| [e.v[0], e.v[1], e.tri[0], e.tri[1]][k];
+            reference.edges.iter().map(e).collect::<Vec<u32>>()
+        });
         let index: std::collections::HashMap<(u32, u32), u32> = reference
             .edges
             .iter()
@@ -210,7 +211,6 @@ impl CellModel {
             })
             .collect();
         let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
-        let edge_v = [0, 1, 2, 3].map(|k| edge_hot.iter().map(|e| e[k]).collect::<Vec<u32>>());
         let mut m = CellModel {
             params,
             edge_v,
@@ -220,7 +220,6 @@ impl CellModel {
             tri_ref,
             tri_edges,
             edges,
-            edge_hot,
             theta_eq,
             area0: 0.0,
             volume0: 0.0,
@@ -274,14 +273,15 @@ impl CellModel {
     /// energy. `x` and `f` hold this cell's vertices only. Allocation-free after the first call
     /// on a thread (a per-thread scratch holds the cached normals and edge factors).
     ///
-    /// Work is done in blocks of `BLOCK` triangles or edges: a scalar gather into
-    /// structure-of-arrays block buffers, a branch-free arithmetic loop over the block that the
-    /// compiler vectorises, and a scatter. Sweeps: (1) over the triangles for the normals
-    /// N = e1 × e2, the area and the volume; (2) over the edges for the bending energy and one
-    /// scalar per edge, q = 2√3 κ_B (θ − θ^eq)/|e|; (3) over the triangles for all forces at
-    /// once — shear, −tension ∇A, −pressure ∇V (the totals now known) and bending, which acts
-    /// on each triangle's corners along its normal with weights built from the q of its three
-    /// edges (see `force_sweep`) — scatter-added into per-vertex padded accumulators.
+    /// Sweeps: (1) over the triangles for the normals N = e1 × e2, 1/|N|, the metric
+    /// g11 = e1·e1, g12 = e1·e2, g22 = e2·e2, the area and the volume (vectorised gathers);
+    /// (2) over the edges for the bending energy and one scalar per edge,
+    /// q = 2√3 κ_B (θ − θ^eq)/|e|; (3) over the triangles for all forces at once — shear,
+    /// −tension ∇A, −pressure ∇V (the totals now known) and bending, which acts on each
+    /// triangle's corners along its normal with weights built from the q of its three edges —
+    /// as five scalars per triangle from a branch-free vectorised loop over a block, then
+    /// scatter-added into per-vertex padded accumulators (see `force_sweep`). Where the CPU has
+    /// AVX-512, sweeps (1) and (2) run as eight-lane kernels with the gathers in registers.
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -333,8 +333,8 @@ impl CellModel {
         })
     }
 
-    /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather) and 1/|N| per triangle and
-    /// returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
+    /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather), 1/|N| and the metric per
+    /// triangle and returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
         self.normal_sweep_with(x, s, true)
@@ -421,14 +421,16 @@ impl CellModel {
         let mut n1 = [[0.0; BLOCK]; 3];
         let mut n2 = [[0.0; BLOCK]; 3];
         let mut en = [0.0; BLOCK];
-        for (b, edges) in self.edge_hot[start..].chunks(BLOCK).enumerate() {
-            let n = edges.len();
-            let r = start + b * BLOCK..start + b * BLOCK + n;
-            for (j, e) in edges.iter().enumerate() {
-                let xa = x[(e[0] as usize).min(lastv)].0;
-                let xb = x[(e[1] as usize).min(lastv)].0;
-                let na = s.nrm[(e[2] as usize).min(lastt)].0;
-                let nb = s.nrm[(e[3] as usize).min(lastt)].0;
+        let ne = self.theta_eq.len();
+        for b0 in (start..ne).step_by(BLOCK) {
+            let r = b0..(b0 + BLOCK).min(ne);
+            let n = r.len();
+            let [va, vb, ta, tb] = self.edge_v.each_ref().map(|v| &v[r.clone()]);
+            for j in 0..n {
+                let xa = x[(va[j] as usize).min(lastv)].0;
+                let xb = x[(vb[j] as usize).min(lastv)].0;
+                let na = s.nrm[(ta[j] as usize).min(lastt)].0;
+                let nb = s.nrm[(tb[j] as usize).min(lastt)].0;
                 for k in 0..3 {
                     ev[k][j] = xb[k] - xa[k];
                     n1[k][j] = na[k];
@@ -938,8 +940,9 @@ fn lane_sum(acc: &mut [f64; LANES], v: &[f64]) {
 struct Scratch {
     /// Per triangle: N = e1 × e2, padded to 32 bytes (the edge sweep gathers two per edge).
     nrm: Vec<Acc>,
-    /// Per triangle: twice its area and six times its volume contribution.
+    /// Per triangle: twice its area (portable normal sweep).
     at: Vec<f64>,
+    /// Per triangle: six times its volume contribution (portable normal sweep).
     vt: Vec<f64>,
 
     /// Per triangle: 1/|N|.
