@@ -349,8 +349,8 @@ impl CellModel {
         let mut acc_v = [0.0; LANES];
         let mut start = 0;
         #[cfg(target_arch = "x86_64")]
-        if simd && std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above), which the kernel requires.
+        if simd && has_avx512() {
+            // SAFETY: the CPU supports the kernel's target features (checked above).
             (acc_a, acc_v, start) =
                 unsafe { normal_avx512(x, &self.tri_v, &mut s.metric, &mut s.nrm, &mut s.rn) };
         }
@@ -406,8 +406,8 @@ impl CellModel {
         let mut acc = [0.0; LANES];
         let mut start = 0;
         #[cfg(target_arch = "x86_64")]
-        if simd && std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above), which the kernel requires.
+        if simd && has_avx512() {
+            // SAFETY: the CPU supports the kernel's target features (checked above).
             let (e, done) =
                 unsafe { bending_avx512(x, &s.nrm, &self.edge_v, &self.theta_eq, &mut s.q, kb) };
             acc = e;
@@ -669,6 +669,14 @@ impl CellModel {
     }
 }
 
+/// Whether the CPU has the target features of the AVX-512 kernels (the check is cached by std).
+#[cfg(target_arch = "x86_64")]
+fn has_avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+}
+
 /// The bending sweep (see `CellModel::bending_sweep_with`) over the first ⌊ne/8⌋·8 edges,
 /// eight per step with AVX-512: the vertex and normal gathers straight into registers (the
 /// portable loop must store them to block buffers, and LLVM does not vectorise the gathers of
@@ -678,9 +686,9 @@ impl CellModel {
 /// of those edges is written to `q`.
 ///
 /// # Safety
-/// The CPU must support AVX-512F. Every index is clamped to its array before a gather (as the
-/// portable loop's `min`), so no gather reads outside `x` or `nrm`; the edge arrays, `theta_eq`
-/// and `q` are read and written below the shortest of their lengths only.
+/// The CPU must support AVX-512F, AVX2 and FMA. Every index is clamped to its array before a
+/// gather (as the portable loop's `min`), so no gather reads outside `x` or `nrm`; the edge
+/// arrays, `theta_eq` and `q` are read and written below the shortest of their lengths only.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn bending_avx512(
@@ -823,8 +831,9 @@ unsafe fn bending_avx512(
 /// lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
 ///
 /// # Safety
-/// The CPU must support AVX-512F. Every vertex index is clamped to `x` before a gather (as the
-/// portable loop's `min`); all writes go to indices below the shortest output length.
+/// The CPU must support AVX-512F, AVX2 and FMA. Every vertex index is clamped to `x` before a
+/// gather (as the portable loop's `min`); all writes go to indices below the shortest output
+/// length.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn normal_avx512(
