@@ -4,20 +4,23 @@
 //! E = E_S + E_B + E_A + E_V (eq. 1 of Krüger, Gross, Raabe & Varnik 2013, with eqs. 2, 4, 5, 6;
 //! each term's energy and source is stated in its own module: `skalak`, `neohookean`, `bending`,
 //! `area`, `volume`). Forces are F_v = −∂E/∂x_v. A first sweep over the triangles caches their
-//! normals and sums A and V (the global penalties need the totals before any force); a sweep
-//! over the edges computes the bending energy and one scalar per edge from the cached normals;
-//! a second triangle sweep computes all forces together (bending acts along each triangle's
-//! normal, so its edges' scalars become three weights per triangle). A modulus of 0 removes its
-//! term from the work entirely. `energies` is an independent, plain evaluation of the same energies (libm atan2,
-//! no caching) that the tests differentiate numerically. `batch_forces` evaluates many cells sharing one
-//! reference mesh in parallel (rayon, one task per cell, each cell writing only its own force
-//! slice), bit-identical for any thread count.
+//! normals and metrics and sums A and V (the global penalties need the totals before any
+//! force); a sweep over the edges computes the bending energy and one scalar per edge from the
+//! cached normals; a second triangle sweep computes all forces together (bending acts along each
+//! triangle's normal, so its edges' scalars become three weights per triangle). A modulus of 0
+//! removes its term from the work entirely. On CPUs with AVX-512 the first two sweeps run as
+//! eight-lane kernels (`normal_avx512`, `bending_avx512`; the portable loops are the fallback and
+//! the tails, and a test holds both to round-off). `energies` is an independent, plain evaluation
+//! of the same energies (libm atan2, no caching, no fused multiply-adds) that the tests
+//! differentiate numerically. `batch_forces` evaluates many cells sharing one reference mesh in
+//! parallel (rayon, one task per cell, each cell writing only its own force slice),
+//! bit-identical for any thread count.
 
 use super::area::AreaParams;
-use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams};
-use super::mesh::{add, cross, dot, scale, sub, Mesh};
+use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_P, ATAN_Q};
+use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
-use super::shear::{triangle_forces, triangle_reference, StrainEnergy, TriangleRef};
+use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
 use super::skalak::SkalakParams;
 use super::volume::VolumeParams;
 use rayon::prelude::*;
@@ -148,8 +151,11 @@ pub struct CellModel {
     tri_edges: Vec<[u32; 3]>,
     /// Per edge: [a, b, c, d] with triangles (a, b, c) and (b, a, d).
     edges: Vec<[u32; 4]>,
-    /// Per edge: [a, b, t1, t2], t1 the triangle containing a → b, t2 the one containing b → a.
-    edge_hot: Vec<[u32; 4]>,
+    /// Per edge as structure of arrays: a, b, t1, t2, with t1 the triangle containing a → b and
+    /// t2 the one containing b → a.
+    edge_v: [Vec<u32>; 4],
+    /// The triangles' vertices as structure of arrays (v0, v1, v2).
+    tri_v: [Vec<u32>; 3],
     theta_eq: Vec<f64>,
     area0: f64,
     volume0: f64,
@@ -171,11 +177,10 @@ impl CellModel {
             .iter()
             .map(|e| [e.v[0], e.v[1], e.opp[0], e.opp[1]])
             .collect();
-        let edge_hot = reference
-            .edges
-            .iter()
-            .map(|e| [e.v[0], e.v[1], e.tri[0], e.tri[1]])
-            .collect();
+        let edge_v = [0, 1, 2, 3].map(|k| {
+            let e = |e: &super::mesh::Edge| [e.v[0], e.v[1], e.tri[0], e.tri[1]][k];
+            reference.edges.iter().map(e).collect::<Vec<u32>>()
+        });
         let index: std::collections::HashMap<(u32, u32), u32> = reference
             .edges
             .iter()
@@ -205,14 +210,16 @@ impl CellModel {
                 )
             })
             .collect();
+        let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
         let mut m = CellModel {
             params,
+            edge_v,
+            tri_v,
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
             tri_ref,
             tri_edges,
             edges,
-            edge_hot,
             theta_eq,
             area0: 0.0,
             volume0: 0.0,
@@ -266,14 +273,15 @@ impl CellModel {
     /// energy. `x` and `f` hold this cell's vertices only. Allocation-free after the first call
     /// on a thread (a per-thread scratch holds the cached normals and edge factors).
     ///
-    /// Work is done in blocks of `BLOCK` triangles or edges: a scalar gather into
-    /// structure-of-arrays block buffers, a branch-free arithmetic loop over the block that the
-    /// compiler vectorises, and a scatter. Sweeps: (1) over the triangles for the normals
-    /// N = e1 × e2, the area and the volume; (2) over the edges for the bending energy and one
-    /// scalar per edge, q = 2√3 κ_B (θ − θ^eq)/|e|; (3) over the triangles for all forces at
-    /// once — shear, −tension ∇A, −pressure ∇V (the totals now known) and bending, which acts
-    /// on each triangle's corners along its normal with weights built from the q of its three
-    /// edges (see `force_sweep`) — scatter-added into per-vertex padded accumulators.
+    /// Sweeps: (1) over the triangles for the normals N = e1 × e2, 1/|N|, the metric
+    /// g11 = e1·e1, g12 = e1·e2, g22 = e2·e2, the area and the volume (vectorised gathers);
+    /// (2) over the edges for the bending energy and one scalar per edge,
+    /// q = 2√3 κ_B (θ − θ^eq)/|e|; (3) over the triangles for all forces at once — shear,
+    /// −tension ∇A, −pressure ∇V (the totals now known) and bending, which acts on each
+    /// triangle's corners along its normal with weights built from the q of its three edges —
+    /// as five scalars per triangle from a branch-free vectorised loop over a block, then
+    /// scatter-added into per-vertex padded accumulators (see `force_sweep`). Where the CPU has
+    /// AVX-512, sweeps (1) and (2) run as eight-lane kernels with the gathers in registers.
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -312,9 +320,9 @@ impl CellModel {
             }
             let on = [shear_on, area_on, vol_on, bend_on];
             energy += match p.shear_law {
-                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, s, tension, pressure),
+                ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
                 ShearLaw::NeoHookean => {
-                    self.force_sweep_any(&p.neo_hookean(), on, s, tension, pressure)
+                    self.force_sweep_any(&p.neo_hookean(), on, x, s, tension, pressure)
                 }
             };
             for (fv, a) in f.iter_mut().zip(&s.acc) {
@@ -325,55 +333,61 @@ impl CellModel {
         })
     }
 
-    /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather) and 1/|N| per triangle and
-    /// returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
+    /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather), 1/|N| and the metric per
+    /// triangle and returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
+        self.normal_sweep_with(x, s, true)
+    }
+
+    /// `normal_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    fn normal_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> (f64, f64) {
         let xr = x[0].0;
+        let last = x.len() - 1;
+        let nt = self.triangles.len();
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
-        let mut y0 = [[0.0; BLOCK]; 3];
-        let mut nb = [[0.0; BLOCK]; 3];
-        let mut at = [0.0; BLOCK];
-        let mut vt = [0.0; BLOCK];
-        for (b, tris) in self.triangles.chunks(BLOCK).enumerate() {
-            let n = tris.len();
-            let start = b * BLOCK;
-            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors(&mut s.e12, start..start + n);
-            for (j, t) in tris.iter().enumerate() {
-                let x0 = x[t[0] as usize].0;
-                let x1 = x[t[1] as usize].0;
-                let x2 = x[t[2] as usize].0;
-                e1x[j] = x1[0] - x0[0];
-                e1y[j] = x1[1] - x0[1];
-                e1z[j] = x1[2] - x0[2];
-                e2x[j] = x2[0] - x0[0];
-                e2y[j] = x2[1] - x0[1];
-                e2z[j] = x2[2] - x0[2];
-                for k in 0..3 {
-                    y0[k][j] = x0[k] - xr[k];
-                }
-            }
-            let rn = &mut s.rn[start..start + n];
-            for j in 0..n {
-                let a = [e1x[j], e1y[j], e1z[j]];
-                let c = [e2x[j], e2y[j], e2z[j]];
-                let nv = cross(a, c);
-                let n2 = dot(nv, nv);
-                let r = 1.0 / n2.sqrt();
-                for k in 0..3 {
-                    nb[k][j] = nv[k];
-                }
-                rn[j] = r;
-                at[j] = n2 * r;
-                vt[j] = y0[0][j] * nv[0] + y0[1][j] * nv[1] + y0[2][j] * nv[2];
-            }
-            for (j, o) in s.nrm[start..start + n].iter_mut().enumerate() {
-                *o = Acc([nb[0][j], nb[1][j], nb[2][j], 0.0]);
-            }
-            lane_sum(&mut acc_a, &at[..n]);
-            lane_sum(&mut acc_v, &vt[..n]);
+        let mut start = 0;
+        #[cfg(target_arch = "x86_64")]
+        if simd && has_avx512() {
+            // SAFETY: the CPU supports the kernel's target features (checked above).
+            (acc_a, acc_v, start) =
+                unsafe { normal_avx512(x, &self.tri_v, &mut s.metric, &mut s.nrm, &mut s.rn) };
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
+        let [t0, t1, t2] = &self.tri_v;
+        let [g11, g12, g22] = &mut s.metric;
+        let r = start..nt;
+        let (g11, g12, g22) = (
+            &mut g11[r.clone()],
+            &mut g12[r.clone()],
+            &mut g22[r.clone()],
+        );
+        let nrm = &mut s.nrm[r.clone()];
+        let rn = &mut s.rn[r.clone()];
+        let at = &mut s.at[r.clone()];
+        let vt = &mut s.vt[r.clone()];
+        let (t0, t1, t2) = (&t0[r.clone()], &t1[r.clone()], &t2[r]);
+        for j in 0..nt - start {
+            let x0 = x[(t0[j] as usize).min(last)].0;
+            let x1 = x[(t1[j] as usize).min(last)].0;
+            let x2 = x[(t2[j] as usize).min(last)].0;
+            let a = sub3(x1, x0);
+            let c = sub3(x2, x0);
+            g11[j] = dot_f(a, a);
+            g12[j] = dot_f(a, c);
+            g22[j] = dot_f(c, c);
+            let nv = cross_f(a, c);
+            let n2 = dot_f(nv, nv);
+            let r = 1.0 / n2.sqrt();
+            nrm[j] = Acc([nv[0], nv[1], nv[2], 0.0]);
+            rn[j] = r;
+            at[j] = n2 * r;
+            vt[j] = dot_f(sub3(x0, xr), nv);
+        }
+        lane_sum(&mut acc_a, at);
+        lane_sum(&mut acc_v, vt);
         (
             0.5 * acc_a.iter().sum::<f64>(),
             acc_v.iter().sum::<f64>() / 6.0,
@@ -383,20 +397,40 @@ impl CellModel {
     /// Sweep 2: the bending energy, and per edge q = 2√3 κ_B (θ − θ^eq)/|e| (formulas in
     /// `bending`), from the triangle normals cached by sweep 1.
     fn bending_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
+        self.bending_sweep_with(x, s, true)
+    }
+
+    /// `bending_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    fn bending_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
         let mut acc = [0.0; LANES];
+        let mut start = 0;
+        #[cfg(target_arch = "x86_64")]
+        if simd && has_avx512() {
+            // SAFETY: the CPU supports the kernel's target features (checked above).
+            let (e, done) =
+                unsafe { bending_avx512(x, &s.nrm, &self.edge_v, &self.theta_eq, &mut s.q, kb) };
+            acc = e;
+            start = done;
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
+        let lastv = x.len() - 1;
+        let lastt = s.nrm.len() - 1;
         let mut ev = [[0.0; BLOCK]; 3];
         let mut n1 = [[0.0; BLOCK]; 3];
         let mut n2 = [[0.0; BLOCK]; 3];
         let mut en = [0.0; BLOCK];
-        for (b, edges) in self.edge_hot.chunks(BLOCK).enumerate() {
-            let n = edges.len();
-            let r = b * BLOCK..b * BLOCK + n;
-            for (j, e) in edges.iter().enumerate() {
-                let xa = x[e[0] as usize].0;
-                let xb = x[e[1] as usize].0;
-                let na = s.nrm[e[2] as usize].0;
-                let nb = s.nrm[e[3] as usize].0;
+        let ne = self.theta_eq.len();
+        for b0 in (start..ne).step_by(BLOCK) {
+            let r = b0..(b0 + BLOCK).min(ne);
+            let n = r.len();
+            let [va, vb, ta, tb] = self.edge_v.each_ref().map(|v| &v[r.clone()]);
+            for j in 0..n {
+                let xa = x[(va[j] as usize).min(lastv)].0;
+                let xb = x[(vb[j] as usize).min(lastv)].0;
+                let na = s.nrm[(ta[j] as usize).min(lastt)].0;
+                let nb = s.nrm[(tb[j] as usize).min(lastt)].0;
                 for k in 0..3 {
                     ev[k][j] = xb[k] - xa[k];
                     n1[k][j] = na[k];
@@ -410,11 +444,12 @@ impl CellModel {
                 let a = [n1[0][j], n1[1][j], n1[2][j]];
                 let c = [n2[0][j], n2[1][j], n2[2][j]];
                 // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
-                let l = dot(e, e).sqrt();
-                let (th, il) = atan2_inv(dot(cross(a, c), e), dot(a, c) * l, l);
+                let l = dot_f(e, e).sqrt();
+                let (th, il) = atan2_inv(dot_f(cross_f(a, c), e), dot_f(a, c) * l, l);
                 let d = wrap_angle(th - th0[j]);
-                en[j] = kb * d * d;
-                q[j] = 2.0 * kb * d * il;
+                let kd = kb * d;
+                en[j] = kd * d;
+                q[j] = 2.0 * kd * il;
             }
             lane_sum(&mut acc, &en[..n]);
         }
@@ -425,6 +460,7 @@ impl CellModel {
         &self,
         law: &S,
         on: [bool; 4],
+        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
@@ -433,7 +469,7 @@ impl CellModel {
             ($($sh:literal $ar:literal $vo:literal $be:literal),*) => {
                 match on {
                     $([$sh, $ar, $vo, $be] => {
-                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, s, tension, pressure)
+                        self.force_sweep::<S, $sh, $ar, $vo, $be>(law, x, s, tension, pressure)
                     })*
                     _ => 0.0,
                 }
@@ -450,14 +486,22 @@ impl CellModel {
 
     /// Sweep 3: all forces of each triangle, returning the shear energy.
     ///
-    /// Shear from `shear`; −tension ∇A with ∇_1 A_t = ½ e2 × n̂, ∇_2 A_t = −½ e1 × n̂,
-    /// ∇_0 = −∇_1 − ∇_2; −pressure ∇V with ∇_v V = Σ_t∋v N_t/6 on a closed surface
+    /// Every term's force on a corner is a combination of the edge vectors e1, e2 and the normal
+    /// N = e1 × e2, so a first, vectorised loop over a block computes five scalars per triangle
+    /// from the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 and 1/|N| alone, and a second loop
+    /// forms f1 = c11 e1 + c12 e2 + γ1 N, f2 = c12 e1 + c22 e2 + γ2 N,
+    /// f0 = −f1 − f2 − (pressure/2) N in padded 4-vectors and scatter-adds them.
+    ///
+    /// Shear from `shear::triangle_stress`. −tension ∇A with ∇_1 A_t = ½ e2 × n̂,
+    /// ∇_2 A_t = −½ e1 × n̂, where e2 × N = g22 e1 − g12 e2 and e1 × N = g12 e1 − g11 e2.
+    /// −pressure ∇V with ∇_v V = Σ_t∋v N_t/6 on a closed surface
     /// (Σ_t∋v y_b × y_c = Σ_t∋v N_t + y_v × Σ_ring (y_c − y_b), and the ring sum telescopes to 0).
     /// Bending: by `bending`, the force of edge i → j with opposite vertex k in this triangle is
     /// 2√3 κ_B (θ − θ^eq) |e| N/|N|² times (−(1 − s), −s, 1) on (i, j, k), s = (x_k − x_i)·e/|e|²:
     /// with q = 2√3 κ_B (θ − θ^eq)/|e| that is q N/|N|² times (−(x_j − x_i)·(x_j − x_k),
-    /// −(x_k − x_i)·(x_j − x_i), |e|²), dot products of the metric g11 = e1·e1, g12 = e1·e2,
-    /// g22 = e2·e2 of the triangle. The three edges' weights are summed per corner.
+    /// −(x_k − x_i)·(x_j − x_i), |e|²), dot products of the metric. The three edges' weights are
+    /// summed per corner; the corner-0 weight is minus the other two (each edge's three weights
+    /// sum to zero), so bending adds nothing to the −f1 − f2 of corner 0 beyond N's share.
     #[inline(always)]
     fn force_sweep<
         S: StrainEnergy,
@@ -468,19 +512,23 @@ impl CellModel {
     >(
         &self,
         law: &S,
+        x: &[Acc],
         s: &mut Scratch,
         tension: f64,
         pressure: f64,
     ) -> f64 {
         let mut acc = [0.0; LANES];
         let mut qe = [[0.0; BLOCK]; 3];
-        let mut f0 = [[0.0; BLOCK]; 3];
-        let mut f1 = [[0.0; BLOCK]; 3];
-        let mut f2 = [[0.0; BLOCK]; 3];
+        let mut co = [[0.0; BLOCK]; 5];
         let mut en = [0.0; BLOCK];
         let ht = 0.5 * tension;
-        let p6 = pressure / 6.0;
+        let p6 = if VOL { pressure / 6.0 } else { 0.0 };
+        let gs = -3.0 * p6;
         let [m00, m01, m11, a0] = &self.tri_ref;
+        // One length for the positions and the accumulators, so that the clamped indices
+        // below need no further bounds checks.
+        let n_v = self.n_vertices;
+        let (x, last) = (&x[..n_v], n_v.saturating_sub(1));
         for (b, (tris, tedges)) in self
             .triangles
             .chunks(BLOCK)
@@ -503,62 +551,70 @@ impl CellModel {
                 &a0[r.clone()],
             );
             let rn = &s.rn[r.clone()];
-            let [e1x, e1y, e1z, e2x, e2y, e2z] = edge_vectors_ref(&s.e12, r);
+            let [g11, g12, g22] = &s.metric;
+            let (g11, g12, g22) = (&g11[r.clone()], &g12[r.clone()], &g22[r.clone()]);
             for j in 0..n {
-                let a = [e1x[j], e1y[j], e1z[j]];
-                let c = [e2x[j], e2y[j], e2z[j]];
-                let mut g0 = [0.0; 3];
-                let mut g1 = [0.0; 3];
-                let mut g2 = [0.0; 3];
+                let (g11, g12, g22) = (g11[j], g12[j], g22[j]);
+                let (mut c11, mut c12, mut c22) = (0.0, 0.0, 0.0);
+                let (mut y1, mut y2) = (-p6, -p6);
                 if SHEAR {
                     let tr = [m00[j], m01[j], m11[j], a0[j]];
-                    let (w, q1, q2) = triangle_forces(law, &tr, a, c);
+                    let (w, h00, h01, h11) = triangle_stress(law, &tr, g11, g12, g22);
                     en[j] = w;
-                    g1 = q1;
-                    g2 = q2;
-                    g0 = [-(q1[0] + q2[0]), -(q1[1] + q2[1]), -(q1[2] + q2[2])];
+                    (c11, c12, c22) = (h00, h01, h11);
                 }
-                let nv = cross(a, c);
                 if AREA {
                     let h = ht * rn[j];
-                    let a1 = scale(cross(c, nv), -h);
-                    let a2 = scale(cross(a, nv), h);
-                    g1 = add(g1, a1);
-                    g2 = add(g2, a2);
-                    g0 = sub(g0, add(a1, a2));
-                }
-                if VOL {
-                    let pv = scale(nv, p6);
-                    g0 = sub(g0, pv);
-                    g1 = sub(g1, pv);
-                    g2 = sub(g2, pv);
+                    c11 = fma(-h, g22, c11);
+                    c12 = fma(h, g12, c12);
+                    c22 = fma(-h, g11, c22);
                 }
                 if BEND {
-                    let (g11, g12, g22) = (dot(a, a), dot(a, c), dot(c, c));
                     let (q01, q02, q12) = (qe[0][j], qe[1][j], qe[2][j]);
                     let (h1, h2) = (g11 - g12, g22 - g12);
-                    let b0 = -q01 * h1 - q02 * h2 + q12 * (h1 + h2);
-                    let b1 = -q01 * g12 + q02 * g22 - q12 * h2;
-                    let b2 = q01 * g11 - q02 * g12 - q12 * h1;
+                    let b1 = fma(q02, g22, -fma(q01, g12, q12 * h2));
+                    let b2 = fma(q01, g11, -fma(q02, g12, q12 * h1));
                     let r2 = rn[j] * rn[j];
-                    g0 = add(g0, scale(nv, b0 * r2));
-                    g1 = add(g1, scale(nv, b1 * r2));
-                    g2 = add(g2, scale(nv, b2 * r2));
+                    y1 = fma(b1, r2, y1);
+                    y2 = fma(b2, r2, y2);
                 }
-                for k in 0..3 {
-                    f0[k][j] = g0[k];
-                    f1[k][j] = g1[k];
-                    f2[k][j] = g2[k];
-                }
+                co[0][j] = c11;
+                co[1][j] = c12;
+                co[2][j] = c22;
+                co[3][j] = y1;
+                co[4][j] = y2;
             }
             if SHEAR {
                 lane_sum(&mut acc, &en[..n]);
             }
-            let acc_v = &mut s.acc[..];
+            let nrm = &s.nrm[r];
+            let acc_v = &mut s.acc[..n_v];
             for (j, t) in tris.iter().enumerate() {
-                acc_v[t[0] as usize].add([f0[0][j], f0[1][j], f0[2][j], 0.0]);
-                acc_v[t[1] as usize].add([f1[0][j], f1[1][j], f1[2][j], 0.0]);
-                acc_v[t[2] as usize].add([f2[0][j], f2[1][j], f2[2][j], 0.0]);
+                let i = [0, 1, 2].map(|k| (t[k] as usize).min(last));
+                let p0 = x[i[0]].0;
+                let e1 = sub4(x[i[1]].0, p0);
+                let e2 = sub4(x[i[2]].0, p0);
+                let (c11, c12, c22, y1, y2) = (co[0][j], co[1][j], co[2][j], co[3][j], co[4][j]);
+                let nv = nrm[j].0;
+                let mut f1 = [0.0; 4];
+                let mut f2 = [0.0; 4];
+                let mut f0 = [0.0; 4];
+                for k in 0..4 {
+                    let (z1, z2) = if VOL || BEND {
+                        (y1 * nv[k], y2 * nv[k])
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    f1[k] = fma(c11, e1[k], fma(c12, e2[k], z1));
+                    f2[k] = fma(c12, e1[k], fma(c22, e2[k], z2));
+                    f0[k] = -f1[k] - f2[k];
+                    if VOL {
+                        f0[k] = fma(gs, nv[k], f0[k]);
+                    }
+                }
+                acc_v[i[0]].add(f0);
+                acc_v[i[1]].add(f1);
+                acc_v[i[2]].add(f2);
             }
         }
         acc.iter().sum()
@@ -613,6 +669,262 @@ impl CellModel {
     }
 }
 
+/// Whether the CPU has the target features of the AVX-512 kernels (the check is cached by std).
+#[cfg(target_arch = "x86_64")]
+fn has_avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// The bending sweep (see `CellModel::bending_sweep_with`) over the first ⌊ne/8⌋·8 edges,
+/// eight per step with AVX-512: the vertex and normal gathers straight into registers (the
+/// portable loop must store them to block buffers, and LLVM does not vectorise the gathers of
+/// this loop), and 1/|e| and the atan2 reciprocal from the 14-bit estimates refined by two Newton
+/// steps (relative error ~1e-16, as the divisions) instead of the divider. The atan2 is that of
+/// `bending::atan2_inv`. Returns the energy's eight lane sums and the number of edges done; q
+/// of those edges is written to `q`.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA. Every index is clamped to its array before a
+/// gather (as the portable loop's `min`), so no gather reads outside `x` or `nrm`; the edge
+/// arrays, `theta_eq` and `q` are read and written below the shortest of their lengths only.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn bending_avx512(
+    x: &[Acc],
+    nrm: &[Acc],
+    ev: &[Vec<u32>; 4],
+    theta_eq: &[f64],
+    q: &mut [f64],
+    kb: f64,
+) -> ([f64; LANES], usize) {
+    use std::arch::x86_64::*;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    let ne = ev
+        .iter()
+        .map(|v| v.len())
+        .chain([theta_eq.len(), q.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = ne / 8 * 8;
+    if n8 == 0 || x.is_empty() || nrm.is_empty() {
+        return ([0.0; LANES], 0);
+    }
+    let xp = x.as_ptr() as *const f64;
+    let np = nrm.as_ptr() as *const f64;
+    let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let tmax = _mm256_set1_epi32((nrm.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let c = |v: f64| _mm512_set1_pd(v);
+    let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
+    let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
+    let ld = |v: &Vec<u32>, j: usize, max: __m256i| {
+        // Clamped, then ×4: the index of the first f64 of an `Acc`.
+        _mm256_slli_epi32::<2>(_mm256_min_epu32(
+            _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
+            max,
+        ))
+    };
+    let gather3 = |p: *const f64, i: __m256i| {
+        [
+            _mm512_i32gather_pd::<8>(i, p),
+            _mm512_i32gather_pd::<8>(i, p.add(1)),
+            _mm512_i32gather_pd::<8>(i, p.add(2)),
+        ]
+    };
+    let sign = _mm512_castpd_si512(c(-0.0));
+    let mut eacc = _mm512_setzero_pd();
+    let mut j = 0;
+    while j < n8 {
+        let xa = gather3(xp, ld(&ev[0], j, vmax));
+        let xb = gather3(xp, ld(&ev[1], j, vmax));
+        let a = gather3(np, ld(&ev[2], j, tmax));
+        let b = gather3(np, ld(&ev[3], j, tmax));
+        let e = [0, 1, 2].map(|k| _mm512_sub_pd(xb[k], xa[k]));
+        let cr = [
+            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
+            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
+            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
+        ];
+        let dot = |u: &[__m512d; 3], v: &[__m512d; 3]| {
+            _mm512_fmadd_pd(
+                u[0],
+                v[0],
+                _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
+            )
+        };
+        let y = dot(&cr, &e);
+        let l2 = dot(&e, &e);
+        // 1/|e| by two Newton steps from the estimate: il ← il (3/2 − (l2/2) il²).
+        let h = _mm512_mul_pd(c(0.5), l2);
+        let mut il = _mm512_rsqrt14_pd(l2);
+        for _ in 0..2 {
+            il = _mm512_mul_pd(il, _mm512_fnmadd_pd(h, _mm512_mul_pd(il, il), c(1.5)));
+        }
+        let xx = _mm512_mul_pd(dot(&a, &b), _mm512_mul_pd(l2, il));
+        // atan2(y, xx) as in `atan2_inv`, selects as masks.
+        let ax = _mm512_abs_pd(xx);
+        let ay = _mm512_abs_pd(y);
+        let swap = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(ay, ax);
+        let num = _mm512_mask_blend_pd(swap, ay, ax);
+        let den = _mm512_mask_blend_pd(swap, ax, ay);
+        let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(den, c(0.0));
+        let den = _mm512_mask_blend_pd(zero, den, c(1.0));
+        let ex = _mm512_sub_pd(c(0.0), _mm512_getexp_pd(den));
+        let num = _mm512_scalef_pd(num, ex);
+        let den = _mm512_scalef_pd(den, ex);
+        let big = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(num, _mm512_mul_pd(c(0.66), den));
+        let n = _mm512_mask_blend_pd(big, num, _mm512_sub_pd(num, den));
+        let d = _mm512_mask_blend_pd(big, den, _mm512_add_pd(num, den));
+        let base = _mm512_maskz_mov_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
+        let u = _mm512_mul_pd(n, n);
+        let w = _mm512_mul_pd(d, d);
+        let w2 = _mm512_mul_pd(w, w);
+        let w3 = _mm512_mul_pd(w2, w);
+        let w4 = _mm512_mul_pd(w2, w2);
+        let w5 = _mm512_mul_pd(w4, w);
+        let ph = _mm512_fmadd_pd(p3, w, _mm512_mul_pd(p4, u));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p2, w2));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p1, w3));
+        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p0, w4));
+        let qh = _mm512_fmadd_pd(q4, w, u);
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q3, w2));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q2, w3));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q1, w4));
+        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q0, w5));
+        let dq = _mm512_mul_pd(d, qh);
+        // 1/dq by two Newton steps from the estimate: rs ← rs (2 − dq rs).
+        let mut rs = _mm512_rcp14_pd(dq);
+        for _ in 0..2 {
+            rs = _mm512_mul_pd(rs, _mm512_fnmadd_pd(dq, rs, c(2.0)));
+        }
+        let r = _mm512_fmadd_pd(_mm512_mul_pd(n, _mm512_fmadd_pd(u, ph, qh)), rs, base);
+        let r = _mm512_mask_sub_pd(r, swap, c(FRAC_PI_2 + MOREBITS), r);
+        let neg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(xx, c(0.0));
+        let r = _mm512_mask_sub_pd(r, neg, c(PI + 2.0 * MOREBITS), r);
+        let th = _mm512_castsi512_pd(_mm512_or_si512(
+            _mm512_castpd_si512(r),
+            _mm512_and_si512(_mm512_castpd_si512(y), sign),
+        ));
+        // d = θ − θ^eq wrapped into (−π, π].
+        let dth = _mm512_sub_pd(th, _mm512_loadu_pd(theta_eq.as_ptr().add(j)));
+        let hi = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(dth, c(PI));
+        let lo = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(dth, c(-PI));
+        let dth = _mm512_mask_sub_pd(dth, hi, dth, c(2.0 * PI));
+        let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
+        let kd = _mm512_mul_pd(c(kb), dth);
+        eacc = _mm512_fmadd_pd(kd, dth, eacc);
+        let qv = _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il);
+        _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
+        j += 8;
+    }
+    let mut out = [0.0; LANES];
+    _mm512_storeu_pd(out.as_mut_ptr(), eacc);
+    (out, n8)
+}
+
+/// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
+/// eight per step with AVX-512: vertex gathers into registers, 1/|N| from the 14-bit estimate
+/// refined by two Newton steps instead of a square root and a division, the normals scattered
+/// into their padded slots, and the area and volume sums kept in registers. Returns the eight
+/// lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA. Every vertex index is clamped to `x` before a
+/// gather (as the portable loop's `min`); all writes go to indices below the shortest output
+/// length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn normal_avx512(
+    x: &[Acc],
+    tri_v: &[Vec<u32>; 3],
+    metric: &mut [Vec<f64>; 3],
+    nrm: &mut [Acc],
+    rn: &mut [f64],
+) -> ([f64; LANES], [f64; LANES], usize) {
+    use std::arch::x86_64::*;
+    let nt = tri_v
+        .iter()
+        .map(|v| v.len())
+        .chain(metric.iter().map(|v| v.len()))
+        .chain([nrm.len(), rn.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = nt / 8 * 8;
+    if n8 == 0 || x.is_empty() {
+        return ([0.0; LANES], [0.0; LANES], 0);
+    }
+    let c = |v: f64| _mm512_set1_pd(v);
+    let xp = x.as_ptr() as *const f64;
+    let np = nrm.as_mut_ptr() as *mut f64;
+    let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
+    let ld = |v: &Vec<u32>, j: usize| {
+        // Clamped, then ×4: the index of the first f64 of an `Acc`.
+        _mm256_slli_epi32::<2>(_mm256_min_epu32(
+            _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
+            vmax,
+        ))
+    };
+    let gather3 = |i: __m256i| {
+        [
+            _mm512_i32gather_pd::<8>(i, xp),
+            _mm512_i32gather_pd::<8>(i, xp.add(1)),
+            _mm512_i32gather_pd::<8>(i, xp.add(2)),
+        ]
+    };
+    let dot = |u: &[__m512d; 3], v: &[__m512d; 3]| {
+        _mm512_fmadd_pd(
+            u[0],
+            v[0],
+            _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
+        )
+    };
+    let xr = [c(x[0].0[0]), c(x[0].0[1]), c(x[0].0[2])];
+    // Slot of lane k's normal in `nrm`, in f64s: 4 k.
+    let slot = _mm256_slli_epi32::<2>(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    let [g11, g12, g22] = metric;
+    let mut acc_a = _mm512_setzero_pd();
+    let mut acc_v = _mm512_setzero_pd();
+    let mut j = 0;
+    while j < n8 {
+        let x0 = gather3(ld(&tri_v[0], j));
+        let x1 = gather3(ld(&tri_v[1], j));
+        let x2 = gather3(ld(&tri_v[2], j));
+        let a = [0, 1, 2].map(|k| _mm512_sub_pd(x1[k], x0[k]));
+        let b = [0, 1, 2].map(|k| _mm512_sub_pd(x2[k], x0[k]));
+        _mm512_storeu_pd(g11.as_mut_ptr().add(j), dot(&a, &a));
+        _mm512_storeu_pd(g12.as_mut_ptr().add(j), dot(&a, &b));
+        _mm512_storeu_pd(g22.as_mut_ptr().add(j), dot(&b, &b));
+        let nv = [
+            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
+            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
+            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
+        ];
+        let n2 = dot(&nv, &nv);
+        // 1/|N| by two Newton steps from the estimate: r ← r (3/2 − (n2/2) r²).
+        let h = _mm512_mul_pd(c(0.5), n2);
+        let mut r = _mm512_rsqrt14_pd(n2);
+        for _ in 0..2 {
+            r = _mm512_mul_pd(r, _mm512_fnmadd_pd(h, _mm512_mul_pd(r, r), c(1.5)));
+        }
+        _mm512_storeu_pd(rn.as_mut_ptr().add(j), r);
+        acc_a = _mm512_fmadd_pd(n2, r, acc_a);
+        let y0 = [0, 1, 2].map(|k| _mm512_sub_pd(x0[k], xr[k]));
+        acc_v = _mm512_add_pd(acc_v, dot(&y0, &nv));
+        let base = np.add(4 * j);
+        for (k, v) in nv.iter().enumerate() {
+            _mm512_i32scatter_pd::<8>(base.add(k), slot, *v);
+        }
+        j += 8;
+    }
+    let mut a = [0.0; LANES];
+    let mut v = [0.0; LANES];
+    _mm512_storeu_pd(a.as_mut_ptr(), acc_a);
+    _mm512_storeu_pd(v.as_mut_ptr(), acc_v);
+    (a, v, n8)
+}
+
 /// Triangles or edges per block of the force sweeps (the block buffers stay in L1).
 const BLOCK: usize = 64;
 /// Partial sums per reduction: fixed, so energies do not depend on the vector width.
@@ -637,11 +949,16 @@ fn lane_sum(acc: &mut [f64; LANES], v: &[f64]) {
 struct Scratch {
     /// Per triangle: N = e1 × e2, padded to 32 bytes (the edge sweep gathers two per edge).
     nrm: Vec<Acc>,
+    /// Per triangle: twice its area (portable normal sweep).
+    at: Vec<f64>,
+    /// Per triangle: six times its volume contribution (portable normal sweep).
+    vt: Vec<f64>,
+
     /// Per triangle: 1/|N|.
     rn: Vec<f64>,
-    /// Per triangle: the edge vectors e1 = x1 − x0, e2 = x2 − x0 by component (x, y, z of e1,
-    /// then of e2), written by the normal sweep and read in order by the force sweep.
-    e12: [Vec<f64>; 6],
+    /// Per triangle: the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 of its edge vectors
+    /// e1 = x1 − x0, e2 = x2 − x0, written by the normal sweep and read by the force sweep.
+    metric: [Vec<f64>; 3],
     /// Per edge: q = 2√3 κ_B (θ − θ^eq)/|e|.
     q: Vec<f64>,
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
@@ -655,6 +972,18 @@ struct Scratch {
 fn load_positions(xs: &mut Vec<Acc>, x: &[[f64; 3]]) {
     xs.clear();
     xs.extend(x.iter().map(|p| Acc([p[0], p[1], p[2], 0.0])));
+}
+
+/// x1 − x0 of two padded positions.
+#[inline(always)]
+fn sub3(a: [f64; 4], b: [f64; 4]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// a − b of two padded 4-vectors.
+#[inline(always)]
+fn sub4(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
 }
 
 /// One padded force accumulator.
@@ -671,26 +1000,16 @@ impl Acc {
     }
 }
 
-/// The edge-vector components of triangles `r`, writable.
-fn edge_vectors(e12: &mut [Vec<f64>; 6], r: std::ops::Range<usize>) -> [&mut [f64]; 6] {
-    let [a, b, c, d, e, f] = e12;
-    [a, b, c, d, e, f].map(|v| &mut v[r.clone()])
-}
-
-/// The edge-vector components of triangles `r`.
-fn edge_vectors_ref(e12: &[Vec<f64>; 6], r: std::ops::Range<usize>) -> [&[f64]; 6] {
-    let [a, b, c, d, e, f] = e12;
-    [a, b, c, d, e, f].map(|v| &v[r.clone()])
-}
-
 impl Scratch {
     fn prepare(&mut self, nt: usize, ne: usize) {
         if self.rn.len() < nt {
             self.rn.resize(nt, 0.0);
-            for v in &mut self.e12 {
+            for v in &mut self.metric {
                 v.resize(nt, 0.0);
             }
             self.nrm.resize(nt, Acc::default());
+            self.at.resize(nt, 0.0);
+            self.vt.resize(nt, 0.0);
         }
         if self.q.len() < ne {
             self.q.resize(ne, 0.0);
@@ -764,5 +1083,69 @@ impl CellSet {
     /// Adds the forces of all cells into `f` and returns the total energy (see `batch_forces`).
     pub fn forces(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         batch_forces(&self.model, x, f, &mut self.cell_energy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::membrane::mesh::perturb_positions;
+
+    /// The normal sweep's (A, V) and the bending sweep's q and energy on `x`, with or without
+    /// the vector kernels, and the largest relative difference of the cached 1/|N| and metric.
+    fn sweeps(model: &CellModel, x: &[[f64; 3]], simd: bool) -> (f64, f64, Vec<f64>, f64, Scratch) {
+        let mut s = Scratch::default();
+        s.prepare(model.triangles.len(), model.edges.len());
+        let mut xs = Vec::new();
+        load_positions(&mut xs, x);
+        let (a, v) = model.normal_sweep_with(&xs, &mut s, simd);
+        let e = model.bending_sweep_with(&xs, &mut s, simd);
+        (a, v, s.q[..model.edges.len()].to_vec(), e, s)
+    }
+
+    /// Largest |a − b| over the largest |b|.
+    fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+        let m = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |w, (x, y)| w.max((x - y).abs()))
+            / m
+    }
+
+    #[test]
+    fn vector_kernels_match_portable_loops() {
+        // Setup: a perturbed r = 9 cell (n = 9, 1620 triangles and 2430 edges: vector steps
+        // and tails of 4 and 6) and a sphere (n = 2) squashed into a pancake whose rim edges
+        // fold to |θ| near π (the atan2 quadrants and the wrap). Reference: the portable loops,
+        // the same formulas with divisions and square roots where the kernels refine 14-bit
+        // estimates by two Newton steps: every cached value, q, A, V and the energy agree to a
+        // few ulp, so 1e-12 of the largest value (resp. relative 1e-12) is generous and still
+        // far below any modelling error. On a CPU without AVX-512 both runs take the portable
+        // loops.
+        let rbc = Mesh::rbc(9.0, 9);
+        let mut x1 = rbc.positions.clone();
+        perturb_positions(&mut x1, 0.1 * rbc.mean_edge_length(), 3);
+        let sphere = Mesh::sphere(1.0, 2);
+        let mut x2 = Mesh::ellipsoid([1.0, 1.0, 0.004], 2).positions;
+        perturb_positions(&mut x2, 0.0003, 21);
+        for (mesh, x) in [(&rbc, &x1), (&sphere, &x2)] {
+            let model = CellModel::new(mesh, MembraneParams::default());
+            let (av, vv, qv, ev, sv) = sweeps(&model, x, true);
+            let (ap, vp, qp, ep, sp) = sweeps(&model, x, false);
+            let nt = model.triangles.len();
+            let flat = |s: &Scratch| -> Vec<f64> { s.nrm[..nt].iter().flat_map(|n| n.0).collect() };
+            let mut worst = rel_diff(&flat(&sv), &flat(&sp));
+            worst = worst.max(rel_diff(&sv.rn[..nt], &sp.rn[..nt]));
+            for k in 0..3 {
+                worst = worst.max(rel_diff(&sv.metric[k][..nt], &sp.metric[k][..nt]));
+            }
+            println!("kernel vs portable: normal sweep {worst:.1e}");
+            assert!(worst <= 1e-12, "normal sweep caches differ by {worst:e}");
+            assert!((av - ap).abs() <= 1e-12 * ap && (vv - vp).abs() <= 1e-12 * vp.abs());
+            let worst = rel_diff(&qv, &qp);
+            println!("kernel vs portable: max |Δq| {worst:.1e} of max |q|");
+            assert!(worst <= 1e-12, "q differs by {worst:e} of the largest |q|");
+            assert!((ev - ep).abs() <= 1e-12 * ep.abs(), "energy {ev} vs {ep}");
+        }
     }
 }
