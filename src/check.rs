@@ -499,20 +499,21 @@ impl Check {
                     );
                 }
                 let nvt = g.vertices() as f64;
-                let support = plan.kernel.clamp(2, 4) as f64;
                 memory.push(("force field", (plan.nodes() * 3 * 8) as f64));
-                // Per vertex: position, force, velocity, the touched-node record of spreading,
-                // and an anchor for wall-layer vertices; the reference model once.
+                // Per vertex: position, force, velocity, the coupling's slab order and sorted
+                // velocity, and an anchor for wall-layer vertices; the reference model once;
+                // the interpolation's rings of 8 velocity planes, two per thread.
                 memory.push((
                     "cells",
-                    nvt * (72.0 + 8.0 * support.powi(3))
+                    nvt * (72.0 + 32.0)
                         + (g.wall_cells * g.vertices_per_cell * 24) as f64
-                        + 400.0 * g.vertices_per_cell as f64,
+                        + 400.0 * g.vertices_per_cell as f64
+                        + (2 * rayon::current_num_threads() * 8 * b[0] * b[1] * 24) as f64,
                 ));
                 if g.cells() > 1 {
                     let w = plan.contact_range.max(1.0);
                     let bins: f64 = b.iter().map(|&l| (l as f64 / w).floor().max(1.0)).product();
-                    memory.push(("cell list", 4.0 * bins + 64.0 * nvt));
+                    memory.push(("cell list", 4.0 * bins + 72.0 * nvt));
                 }
                 fits = fit_verdicts(plan, c, &g);
             }

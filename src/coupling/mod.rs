@@ -171,16 +171,12 @@ const SLAB: usize = 4;
 ///
 /// Spreading runs in two colours, the even slabs in parallel and then the odd ones: a slab's
 /// vertices write only into their own slab and the next, so no two tasks write the same node,
-/// and every node sums its contributions in one fixed order (slab, then the order of
-/// [`Coupler::bin`]), the same for any thread count.
+/// and every node sums its contributions in one fixed order (slab, then vertex order), the same
+/// for any thread count.
 #[derive(Debug, Default)]
 pub struct Coupler {
-    /// Vertex indices by row of their first node (and so by slab), see [`Coupler::bin`].
+    /// Vertex indices by slab, in vertex order within a slab.
     order: Vec<u32>,
-    /// Counting-sort cursors, one per row.
-    row_start: Vec<usize>,
-    /// Row of every vertex's first node.
-    key: Vec<u32>,
     /// Start of each slab's vertices in `order` (slabs + 1 entries).
     starts: Vec<usize>,
     /// Rows j + ny·k that hold spread force (and so need the velocity).
@@ -293,45 +289,29 @@ impl Coupler {
         }
     }
 
-    /// Sorts the vertices by the row (y, z) of their support's first node, which also sorts
-    /// them into slabs (counting sort, so vertex order within a row): neighbouring vertices in
-    /// this order touch neighbouring memory, where vertex order would jump between cells.
+    /// Sorts the vertices into slabs by the first z node of their support (counting sort, so
+    /// vertex order within a slab: a cell's vertices stay together, which measured faster than
+    /// sorting by row, where neighbouring vertices wait on each other's writes to shared nodes).
     fn bin(&mut self, kernel: Kernel, size: [usize; 3], positions: &[[f64; 3]]) {
-        let (ny, nz) = (size[1], size[2]);
+        let nz = size[2];
         let slabs = nz.div_ceil(SLAB);
-        let row_of = |p: &[f64; 3]| {
-            let k = kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize;
-            kernel.first(p[1]).rem_euclid(ny as i64) as usize + ny * k
-        };
-        // The keys in parallel (a remainder each), the sort serially.
-        {
-            use rayon::prelude::*;
-            self.key.resize(positions.len(), 0);
-            self.key
-                .par_iter_mut()
-                .zip(positions.par_iter())
-                .with_min_len(4096)
-                .for_each(|(k, p)| *k = row_of(p) as u32);
-        }
-        let next = &mut self.row_start;
-        next.clear();
-        next.resize(ny * nz + 1, 0);
-        for &r in &self.key {
-            next[r as usize + 1] += 1;
-        }
-        for r in 0..ny * nz {
-            next[r + 1] += next[r];
-        }
+        let slab_of = |p: &[f64; 3]| (kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize) / SLAB;
         self.starts.clear();
-        self.starts
-            .extend((0..=slabs).map(|s| next[(s * SLAB).min(nz) * ny]));
+        self.starts.resize(slabs + 1, 0);
+        for p in positions {
+            self.starts[slab_of(p) + 1] += 1;
+        }
+        for s in 0..slabs {
+            self.starts[s + 1] += self.starts[s];
+        }
+        let mut next = self.starts[..slabs].to_vec();
         self.order.resize(positions.len(), 0);
         self.pos_of.resize(positions.len(), 0);
-        for (v, &r) in self.key.iter().enumerate() {
-            let r = r as usize;
-            self.order[next[r]] = v as u32;
-            self.pos_of[v] = next[r] as u32;
-            next[r] += 1;
+        for (v, p) in positions.iter().enumerate() {
+            let s = slab_of(p);
+            self.order[next[s]] = v as u32;
+            self.pos_of[v] = next[s] as u32;
+            next[s] += 1;
         }
     }
 
