@@ -500,15 +500,14 @@ impl Check {
                 }
                 let nvt = g.vertices() as f64;
                 memory.push(("force field", (plan.nodes() * 3 * 8) as f64));
-                // Per vertex: position, force, velocity, the coupling's slab order and sorted
-                // velocity, and an anchor for wall-layer vertices; the reference model once;
-                // the interpolation's rings of 8 velocity planes, two per thread.
+                // Per vertex: position, force, velocity, and an anchor for wall-layer vertices;
+                // the reference model once; the coupling's own buffers.
                 memory.push((
                     "cells",
-                    nvt * (72.0 + 32.0)
+                    nvt * 72.0
                         + (g.wall_cells * g.vertices_per_cell * 24) as f64
                         + 400.0 * g.vertices_per_cell as f64
-                        + (2 * rayon::current_num_threads() * 8 * b[0] * b[1] * 24) as f64,
+                        + crate::coupling::Coupler::memory_bytes(b, g.vertices()) as f64,
                 ));
                 if g.cells() > 1 {
                     let w = plan.contact_range.max(1.0);

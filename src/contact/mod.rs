@@ -134,11 +134,7 @@ fn pair_force(p: &ContactParams, xi: [f64; 3], xj: [f64; 3], lx: f64, ly: f64) -
 /// neighbouring bins.
 #[derive(Debug, Default)]
 pub struct CellList {
-    /// Bins per direction.
-    pub bins: [usize; 3],
-    width: [f64; 3],
-    /// Box lengths (x, y periodic).
-    len: [f64; 3],
+    grid: Grid,
     /// start[b]..start[b+1] indexes `items` for bin b.
     start: Vec<u32>,
     items: Vec<u32>,
@@ -154,25 +150,15 @@ pub struct CellList {
     acc: Vec<[f64; 3]>,
 }
 
-impl CellList {
-    /// A cell list for a box of `size` nodes and pair range `range` (bins of one spacing, or
-    /// wider when the range is longer).
-    pub fn new(size: [usize; 3], range: f64) -> CellList {
-        let len = [size[0] as f64, size[1] as f64, size[2] as f64];
-        let w = range.max(1.0);
-        let bins = len.map(|l| ((l / w).floor() as usize).max(1));
-        CellList {
-            bins,
-            width: [
-                len[0] / bins[0] as f64,
-                len[1] / bins[1] as f64,
-                len[2] / bins[2] as f64,
-            ],
-            len,
-            ..Default::default()
-        }
-    }
+/// The bins' geometry: counts, widths and the box lengths (x and y periodic).
+#[derive(Clone, Copy, Debug, Default)]
+struct Grid {
+    bins: [usize; 3],
+    width: [f64; 3],
+    len: [f64; 3],
+}
 
+impl Grid {
     #[inline]
     fn coords(&self, x: [f64; 3]) -> [usize; 3] {
         let mut c = [0usize; 3];
@@ -195,6 +181,28 @@ impl CellList {
     fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.bins[1] + c[1]) * self.bins[0] + c[0]
     }
+}
+
+impl CellList {
+    /// A cell list for a box of `size` nodes and pair range `range` (bins of one spacing, or
+    /// wider when the range is longer).
+    pub fn new(size: [usize; 3], range: f64) -> CellList {
+        let len = [size[0] as f64, size[1] as f64, size[2] as f64];
+        let w = range.max(1.0);
+        let bins = len.map(|l| ((l / w).floor() as usize).max(1));
+        CellList {
+            grid: Grid {
+                bins,
+                width: [
+                    len[0] / bins[0] as f64,
+                    len[1] / bins[1] as f64,
+                    len[2] / bins[2] as f64,
+                ],
+                len,
+            },
+            ..Default::default()
+        }
+    }
 
     /// Sorts the vertices into the bins (a counting sort: within a bin, vertices keep their
     /// index order, so the result is deterministic).
@@ -209,16 +217,10 @@ impl CellList {
     pub fn rebuild_with_cells(&mut self, x: &[[f64; 3]], nv: usize) {
         use rayon::prelude::*;
         use std::sync::atomic::{AtomicU32, Ordering};
-        let plane = self.bins[0] * self.bins[1];
-        let (planes, n) = (self.bins[2], x.len());
+        let g = self.grid;
+        let plane = g.bins[0] * g.bins[1];
+        let (planes, n) = (g.bins[2], x.len());
         let nb = plane * planes;
-        // The grid alone (no buffers), to read while the buffers are written.
-        let me = CellList {
-            bins: self.bins,
-            width: self.width,
-            len: self.len,
-            ..Default::default()
-        };
         // Bin within its plane, and plane, of every vertex.
         let mut bin_of = std::mem::take(&mut self.bin_of);
         bin_of.resize(n, (0, 0));
@@ -227,8 +229,8 @@ impl CellList {
             .zip(x.par_iter())
             .with_min_len(4096)
             .for_each(|(b, p)| {
-                let c = me.coords(*p);
-                *b = ((c[1] * me.bins[0] + c[0]) as u32, c[2] as u32);
+                let c = g.coords(*p);
+                *b = ((c[1] * g.bins[0] + c[0]) as u32, c[2] as u32);
             });
         // Vertices by plane, in index order.
         let mut pstart = vec![0usize; planes + 1];
@@ -286,7 +288,7 @@ impl CellList {
                     count[b] += 1;
                     let i = v as usize;
                     items[at] = v;
-                    sx[at] = me.wrap(x[i]);
+                    sx[at] = g.wrap(x[i]);
                     sc[at] = if nv == usize::MAX { 0 } else { (i / nv) as u32 };
                     // Every vertex is in exactly one plane and bin: one store per slot.
                     pos_of[i].store((pstart[k] + at) as u32, Ordering::Relaxed);
@@ -323,14 +325,15 @@ impl CellList {
     /// in a fixed order.
     #[inline]
     fn for_near(&self, x: [f64; 3], mut f: impl FnMut(usize)) {
-        let c = self.coords(x);
-        let (nx, mx) = Self::neighbours(c[0], self.bins[0], true);
-        let (ny, my) = Self::neighbours(c[1], self.bins[1], true);
-        let (nz, mz) = Self::neighbours(c[2], self.bins[2], false);
+        let g = &self.grid;
+        let c = g.coords(x);
+        let (nx, mx) = Self::neighbours(c[0], g.bins[0], true);
+        let (ny, my) = Self::neighbours(c[1], g.bins[1], true);
+        let (nz, mz) = Self::neighbours(c[2], g.bins[2], false);
         for &k in &nz[..mz] {
             for &j in &ny[..my] {
                 for &i in &nx[..mx] {
-                    let b = self.index([i, j, k]);
+                    let b = g.index([i, j, k]);
                     for &v in &self.items[self.start[b] as usize..self.start[b + 1] as usize] {
                         f(v as usize);
                     }
@@ -358,13 +361,13 @@ pub fn cell_forces(
         return f64::INFINITY;
     }
     list.rebuild_with_cells(x, nv);
-    let nb = list.bins;
+    let nb = list.grid.bins;
     let slab = nb[0] * nb[1];
     let mut acc = std::mem::take(&mut list.acc);
     acc.clear();
     acc.resize(x.len(), [0.0; 3]);
     let l = &*list;
-    let (lx, ly) = (l.len[0], l.len[1]);
+    let (lx, ly) = (l.grid.len[0], l.grid.len[1]);
     let r2c = p.range * p.range;
     // One task per z slab of bins; each writes the forces of its own vertices (contiguous in
     // bin order), so there are no write conflicts and the order of every sum is fixed.
@@ -386,7 +389,7 @@ pub fn cell_forces(
             for j in 0..nb[1] {
                 let (ny, my) = CellList::neighbours(j, nb[1], true);
                 for i in 0..nb[0] {
-                    let b = l.index([i, j, k]);
+                    let b = l.grid.index([i, j, k]);
                     let (s, e) = (l.start[b] as usize, l.start[b + 1] as usize);
                     if s == e {
                         continue;

@@ -193,7 +193,21 @@ pub struct Coupler {
 /// vertices read, rounded up.
 const RING: usize = 2 * SLAB;
 
+/// Interpolation's runs: a few per thread (each run recomputes SLAB − 1 planes of the one
+/// before it).
+fn slabs_per_run(slabs: usize) -> usize {
+    slabs.div_ceil(2 * rayon::current_num_threads()).max(1)
+}
+
 impl Coupler {
+    /// Bytes kept between steps for `vertices` vertices in a box of `size`: per vertex its slab
+    /// order, its place in it and its sorted velocity; per interpolation run a ring of planes.
+    pub fn memory_bytes(size: [usize; 3], vertices: usize) -> usize {
+        let slabs = size[2].div_ceil(SLAB);
+        let runs = slabs.div_ceil(slabs_per_run(slabs));
+        vertices * (4 + 4 + 24) + runs * RING * size[0] * size[1] * 24 + size[1] * size[2]
+    }
+
     /// Zeroes the force left by the last spreading and adds the vertex forces to the field:
     /// F(x) = Σ_v F_v δ(x − X_v). On a new `Coupler` the whole field is zeroed first (so a field
     /// of unknown content, e.g. after a restore, is fine).
@@ -344,8 +358,7 @@ impl Coupler {
         );
         let (order, starts, rows) = (&self.order[..], &self.starts[..], &self.rows[..]);
         let slabs = starts.len() - 1;
-        // Runs of slabs: a few per thread (each run recomputes SLAB − 1 planes of the one before).
-        let per = slabs.div_ceil(2 * rayon::current_num_threads()).max(1);
+        let per = slabs_per_run(slabs);
         let mut sorted = std::mem::take(&mut self.sorted_u);
         sorted.resize(positions.len(), [0.0; 3]);
         let mut runs = Vec::with_capacity(slabs.div_ceil(per));
