@@ -333,6 +333,9 @@ fn fit_verdicts(plan: &Plan, c: &crate::preset::CellsPlan, g: &CellGeometry) -> 
                     "the haematocrit gives no cell in this box: raise cells.hematocrit or give cells.count".into(),
                 ));
             }
+            if g.free_cells > 1 && c.shape == crate::preset::Shape::Rbc {
+                v.push(coarse_suspension_verdict(c.radius));
+            }
             let vbox = lx * ly * lz;
             let ht = g.free_cells as f64 * g.volume / vbox;
             v.push(fit_verdict(
@@ -365,6 +368,34 @@ fn fit_verdicts(plan: &Plan, c: &crate::preset::CellsPlan, g: &CellGeometry) -> 
         }
     }
     v
+}
+
+/// Smallest RBC radius that held its shape in sheared suspensions (lattice spacings).
+pub const SUSPENSION_MIN_RADIUS: f64 = 6.0;
+
+/// Biconcave cells of r < 6 in a suspension crease and fold where neighbours press. Measured at
+/// Ca = 0.1 up to strain 8 with edges ≈ 1: r = 4 folded at 45 % (strain 3.3 and 4.1) and at 35 %
+/// (strain ≈ 5, both packings with the packer's bending floor); r = 5 at 35 % on one seed of
+/// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 one of one at
+/// 45 %. The dimple of r = 4 is 0.8 spacings thick, under the IB kernel's reach. A warning, not a
+/// refusal: short and dilute runs of coarse cells finish.
+fn coarse_suspension_verdict(radius: f64) -> Verdict {
+    let ok = radius >= SUSPENSION_MIN_RADIUS;
+    Verdict {
+        name: "cell_radius",
+        value: radius,
+        limit: format!(
+            "r ≥ {SUSPENSION_MIN_RADIUS} for biconcave cells in a suspension (warned, not refused)"
+        ),
+        ok: true,
+        warning: (!ok).then(|| {
+            format!(
+                "cell_radius: biconcave cells of r = {radius} in a suspension crease where neighbours press and usually fold within a few strain units (the health check then stops the run); use cells.radius ≥ {SUSPENSION_MIN_RADIUS} with cells.mesh_frequency = radius (edges ≈ 1 spacing)"
+            )
+        }),
+        way_out: String::new(),
+        fit: false,
+    }
 }
 
 /// A verdict against a measured upper limit: refused only where an unstable case was found;

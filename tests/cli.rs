@@ -196,9 +196,9 @@ fn check_estimates_time_and_memory() {
             .map(|p| p[1].as_f64().unwrap())
             .sum()
     };
-    // 24³ nodes: 19 f64 populations (with a ghost plane beyond each wall) and 3 f64 forces.
-    assert_eq!(parts("populations"), 19.0 * 8.0 * (24.0 * 24.0 * 26.0));
-    assert_eq!(parts("force field"), 3.0 * 8.0 * 24.0 * 24.0 * 24.0);
+    // 30³ nodes: 19 f64 populations (with a ghost plane beyond each wall) and 3 f64 forces.
+    assert_eq!(parts("populations"), 19.0 * 8.0 * (30.0 * 30.0 * 32.0));
+    assert_eq!(parts("force field"), 3.0 * 8.0 * 30.0 * 30.0 * 30.0);
     assert!(parts("cells") > 0.0 && parts("cell list") > 0.0);
     let total = v["check"]["memory_bytes"].as_f64().unwrap();
     let sum: f64 = ["populations", "force field", "cells", "cell list"]

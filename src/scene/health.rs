@@ -13,7 +13,7 @@ pub struct HealthLimits {
     pub every: u64,
     /// Density must stay inside [1 − band, 1 + band]. Default 0.5 (a blow-up, not noise).
     pub density_band: f64,
-    /// |u| must stay below this (lattice units; c_s = 0.577). Default 0.4.
+    /// Fluid and vertex speeds |u| must stay below this (lattice units; c_s = 0.577). Default 0.4.
     pub max_speed: f64,
     /// Largest relative volume drift of a cell. Default 0.05.
     pub max_volume_drift: f64,
@@ -125,6 +125,14 @@ pub fn check(
                 return Some(issue("nan", Place::Vertex { cell: i / nv, vertex: i % nv }, f64::NAN, "a vertex position is not finite: the membrane or the coupling went unstable; lower the moduli or the shear rate, or raise τ"));
             }
         }
+        // A vertex outrunning the fluid's speed limit: the explicit membrane update went
+        // unstable (reported before the shape checks, which a blow-up trips as well).
+        for (i, u) in c.u.iter().enumerate() {
+            let speed = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+            if !(speed <= lim.max_speed) {
+                return Some(issue("vertex_speed", Place::Vertex { cell: i / nv, vertex: i % nv }, speed, "a vertex moved faster than the speed limit (spacings per step): the membrane forces went unstable under the explicit time step, usually a stiff local mode (κ_α on strongly sheared triangles of a coarse mesh, or κ_rep); refine the cells (r ≥ 6 in dense suspensions), or lower κ_α, κ_rep or the shear rate"));
+            }
+        }
         let tris = &c.reference.triangles;
         for cell in 0..c.n_cells {
             let x = c.cell(cell);
@@ -147,7 +155,7 @@ pub fn check(
                 let n2 = tri_normal(x, &tris[e.tri[1] as usize]);
                 let cos = dot(n1, n2) / (norm(n1) * norm(n2));
                 if cos < -0.9 {
-                    return Some(issue("triangle", Place::Triangle { cell, triangle: e.tri[0] as usize }, cos, "the membrane folded over (neighbouring facets inverted): the mesh is too coarse for the flow, or the bending modulus too small; use a finer mesh, a larger κ_B, or a lower shear rate"));
+                    return Some(issue("triangle", Place::Triangle { cell, triangle: e.tri[0] as usize }, cos, "the membrane folded over (neighbouring facets inverted): the mesh is too coarse for the flow (in dense suspensions cells of r < 6 crease where neighbours press), or the bending modulus too small; use a finer mesh (r ≥ 6 with edges ≈ 1 spacing), a larger κ_B, or a lower shear rate"));
                 }
             }
             let v = crate::membrane::geometry::volume(x, tris);
@@ -257,6 +265,26 @@ mod tests {
         let i = check(&w, &HealthLimits::default(), &mut HealthScratch::default()).unwrap();
         assert_eq!(i.check, "nan");
         assert_eq!(i.place, Place::Vertex { cell: 0, vertex: 7 });
+    }
+
+    /// A blown-up vertex is named as such (its speed), not as the folds it also causes: the
+    /// speed check runs before the shape checks. 0.5 > the 0.4 limit; the shape is untouched.
+    #[test]
+    fn runaway_vertex_is_reported_before_shape_checks() {
+        let mut w = world();
+        let c = w.cells.as_mut().unwrap();
+        c.u[11] = [0.3, -0.4, 0.0];
+        let i = check(&w, &HealthLimits::default(), &mut HealthScratch::default()).unwrap();
+        assert_eq!(i.check, "vertex_speed");
+        assert_eq!(
+            i.place,
+            Place::Vertex {
+                cell: 0,
+                vertex: 11
+            }
+        );
+        assert!((i.value - 0.5).abs() < 1e-15, "{i}");
+        assert!(i.advice.contains("explicit time step"), "{i}");
     }
 
     #[test]

@@ -110,6 +110,11 @@ pub struct PackParams {
     pub final_steps: u64,
     /// Upper bound on all relaxation steps. Default 20000.
     pub max_steps: u64,
+    /// Least bending modulus of the packer's cells over the squared mean edge, κ_B/ℓ² (the
+    /// run keeps its own κ_B). Default 0.015, a fifth of the coupled run's stability limit:
+    /// with the run's κ_B, r = 4 cells left the packer at 45 % with neighbouring facets up to
+    /// 134° apart (cos −0.70; 34° at rest), with the floor at most 67° (cos 0.39).
+    pub bending_floor: f64,
 }
 
 impl Default for PackParams {
@@ -122,6 +127,7 @@ impl Default for PackParams {
             range_factor: 1.5,
             final_steps: 300,
             max_steps: 20_000,
+            bending_floor: 0.015,
         }
     }
 }
@@ -213,7 +219,11 @@ pub fn pack(
     let started = Instant::now();
     let reference = reference_mesh(c);
     let nv = reference.positions.len();
-    let params = membrane_params(c);
+    // The packer's cells resist bending at least `pp.bending_floor` ℓ², so that neighbours
+    // pressing during growth do not crease the rim or push the thin dimple through itself.
+    let mut params = membrane_params(c);
+    let ell_edge = reference.mean_edge_length();
+    params.kappa_b = params.kappa_b.max(pp.bending_floor * ell_edge * ell_edge);
     let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
     let v0 = ell.volume;
     let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);

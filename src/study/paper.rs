@@ -141,7 +141,7 @@ fn sv(k: &str, v: String) -> (String, String) {
 }
 
 impl PaperSweep {
-    /// Quick: the `suspension` box (24³, r = 4, n = 4 cells) at Ht 35 % and 45 % (soft), 35 %
+    /// Quick: the `suspension` preset in a 24³ box with r = 4, n = 4 cells at Ht 35 % and 45 % (soft), 35 %
     /// rigid at two Ca, and the r = 4 single cell; one seed. Full: the `paper-ht*-{s,r}` presets
     /// (100×100×160, r = 9, wall layers) at all four haematocrits with the paper's 10 (soft) and
     /// 5 (rigid) seeds, and the r = 9 single cell of the `single-cell-ca*` presets.
@@ -165,7 +165,12 @@ impl PaperSweep {
                     kappa_s: ks,
                     ca,
                     seeds: vec![1],
+                    // The quick study's own cells and box (the `suspension` preset itself
+                    // moved to r = 6, which this study has not been re-run with yet).
                     extra: vec![
+                        sv("box.size", "[24, 24, 24]".into()),
+                        sv("cells.radius", format!("{radius:.1}")),
+                        sv("cells.mesh_frequency", "4".into()),
                         sv("cells.hematocrit", format!("{ht}")),
                         sv("cells.kappa_s", format!("{ks}")),
                         sv(
