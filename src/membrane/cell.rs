@@ -140,66 +140,98 @@ impl EnergyBreakdown {
 }
 
 /// A cell model: reference data of one mesh plus the moduli, precomputed once.
+///
+/// Internally the triangles are renumbered and their corners rotated (orientation kept) so that
+/// every triangle owns one or two of its edges (E = 3T/2 on a closed mesh): edge slot j < T is
+/// triangle j's edge v0 → v1, slot T + j (j < `n_pair`) triangle j's edge v2 → v0. The bending
+/// sweep then reads one normal and the edge vector of each edge contiguously from the normal
+/// sweep's cache and gathers only the neighbour's normal. The public mesh order (triangles,
+/// edges, rest angles) is unchanged.
 #[derive(Clone, Debug)]
 pub struct CellModel {
     params: MembraneParams,
     n_vertices: usize,
+    /// The mesh's triangles in mesh order (the public order).
     triangles: Vec<[u32; 3]>,
-    /// Per triangle, as structure of arrays: D_m⁻¹ entries m00, m01, m11 and A0.
+    /// The triangles in internal order, corners rotated (see the type's doc).
+    tri: Vec<[u32; 3]>,
+    /// Per internal triangle, as structure of arrays: D_m⁻¹ entries m00, m01, m11 and A0.
     tri_ref: [Vec<f64>; 4],
-    /// Per triangle [v0, v1, v2]: its edges v0–v1, v0–v2, v1–v2 as indices into `edges`.
+    /// Per internal triangle [v0, v1, v2]: its edges v0–v1, v0–v2, v1–v2 as edge slots.
     tri_edges: Vec<[u32; 3]>,
-    /// Per edge: [a, b, c, d] with triangles (a, b, c) and (b, a, d).
+    /// Per edge in mesh order: [a, b, c, d] with triangles (a, b, c) and (b, a, d).
     edges: Vec<[u32; 4]>,
-    /// Per edge as structure of arrays: a, b, t1, t2, with t1 the triangle containing a → b and
-    /// t2 the one containing b → a.
+    /// Per edge slot as structure of arrays: a, b, t1, t2 (internal triangles), with t1 the
+    /// triangle containing a → b (the owner) and t2 the one containing b → a.
     edge_v: [Vec<u32>; 4],
-    /// The triangles' vertices as structure of arrays (v0, v1, v2).
+    /// The internal triangles' vertices as structure of arrays (v0, v1, v2).
     tri_v: [Vec<u32>; 3],
+    /// Number of triangles owning two edges (the first `n_pair` internal triangles).
+    n_pair: usize,
+    /// Rest dihedral angles in mesh edge order.
     theta_eq: Vec<f64>,
+    /// Rest dihedral angles per edge slot.
+    slot_theta: Vec<f64>,
+    /// Per edge slot: the vertex d of the neighbour triangle (b, a, d).
+    slot_d: Vec<u32>,
     area0: f64,
     volume0: f64,
+}
+
+/// Which triangle owns each edge, such that every triangle owns one or two: the depth-first
+/// orientation of the dual graph (an edge belongs to the triangle that reaches it first), which
+/// is strongly connected because the dual of a closed mesh has no bridge (Robbins 1939), so
+/// every triangle has an outgoing and an incoming dual edge. Returns the owner per mesh edge.
+fn edge_owners(mesh: &Mesh) -> Vec<u32> {
+    let nt = mesh.triangles.len();
+    let mut tri_edges = vec![Vec::with_capacity(3); nt];
+    for (i, e) in mesh.edges.iter().enumerate() {
+        for &t in &e.tri {
+            tri_edges[t as usize].push(i as u32);
+        }
+    }
+    let mut owner = vec![u32::MAX; mesh.edges.len()];
+    let mut seen = vec![false; nt];
+    let mut stack: Vec<(u32, usize)> = Vec::new();
+    for root in 0..nt {
+        if seen[root] {
+            continue;
+        }
+        seen[root] = true;
+        stack.push((root as u32, 0));
+        while let Some(top) = stack.last_mut() {
+            let (t, k) = *top;
+            let Some(&i) = tri_edges[t as usize].get(k) else {
+                stack.pop();
+                continue;
+            };
+            top.1 += 1;
+            if owner[i as usize] != u32::MAX {
+                continue;
+            }
+            owner[i as usize] = t;
+            let e = &mesh.edges[i as usize];
+            let u = if e.tri[0] == t { e.tri[1] } else { e.tri[0] };
+            if !seen[u as usize] {
+                seen[u as usize] = true;
+                stack.push((u, 0));
+            }
+        }
+    }
+    owner
 }
 
 impl CellModel {
     /// Builds the model with `reference` (its current positions) as the stress-free shape.
     pub fn new(reference: &Mesh, params: MembraneParams) -> CellModel {
         let x = &reference.positions;
-        let mut tri_ref: [Vec<f64>; 4] = Default::default();
-        for t in &reference.triangles {
-            let r = triangle_reference(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]);
-            for k in 0..4 {
-                tri_ref[k].push(r[k]);
-            }
-        }
+        let nt = reference.triangles.len();
         let edges: Vec<[u32; 4]> = reference
             .edges
             .iter()
             .map(|e| [e.v[0], e.v[1], e.opp[0], e.opp[1]])
             .collect();
-        let edge_v = [0, 1, 2, 3].map(|k| {
-            let e = |e: &super::mesh::Edge| [e.v[0], e.v[1], e.tri[0], e.tri[1]][k];
-            reference.edges.iter().map(e).collect::<Vec<u32>>()
-        });
-        let index: std::collections::HashMap<(u32, u32), u32> = reference
-            .edges
-            .iter()
-            .enumerate()
-            .map(|(i, e)| ((e.v[0].min(e.v[1]), e.v[0].max(e.v[1])), i as u32))
-            .collect();
-        let edge_of = |a: u32, b: u32| index[&(a.min(b), a.max(b))];
-        let tri_edges = reference
-            .triangles
-            .iter()
-            .map(|t| {
-                [
-                    edge_of(t[0], t[1]),
-                    edge_of(t[0], t[2]),
-                    edge_of(t[1], t[2]),
-                ]
-            })
-            .collect();
-        let theta_eq = edges
+        let theta_eq: Vec<f64> = edges
             .iter()
             .map(|e| {
                 dihedral_angle(
@@ -210,17 +242,115 @@ impl CellModel {
                 )
             })
             .collect();
-        let tri_v = [0, 1, 2].map(|k| reference.triangles.iter().map(|t| t[k]).collect());
+        // Owned edges per triangle, as positions k of the edge t[k] → t[k+1].
+        let owner = edge_owners(reference);
+        let mut owned: Vec<Vec<usize>> = vec![Vec::new(); nt];
+        for (i, e) in reference.edges.iter().enumerate() {
+            let t = owner[i] as usize;
+            let tv = reference.triangles[t];
+            let k = (0..3)
+                .find(|&k| {
+                    let (p, q) = (tv[k], tv[(k + 1) % 3]);
+                    (p, q) == (e.v[0], e.v[1]) || (p, q) == (e.v[1], e.v[0])
+                })
+                .expect("an edge lies on its triangles");
+            owned[t].push(k);
+        }
+        assert!(
+            owned.iter().all(|o| o.len() == 1 || o.len() == 2),
+            "every triangle of a closed mesh owns one or two edges"
+        );
+        // Internal order: the triangles owning two edges first (stable), corners rotated so
+        // that the owned edges are v0 → v1 and, for pairs, v2 → v0.
+        let mut order: Vec<usize> = (0..nt).filter(|&t| owned[t].len() == 2).collect();
+        let n_pair = order.len();
+        order.extend((0..nt).filter(|&t| owned[t].len() == 1));
+        let mut internal = vec![0u32; nt];
+        for (j, &t) in order.iter().enumerate() {
+            internal[t] = j as u32;
+        }
+        let tri: Vec<[u32; 3]> = order
+            .iter()
+            .map(|&t| {
+                let o = &owned[t];
+                let r = match o[..] {
+                    [k] => k,
+                    [k1, k2] if (k1 + 1) % 3 == k2 => k2,
+                    [k1, _] => k1,
+                    _ => unreachable!(),
+                };
+                let tv = reference.triangles[t];
+                [tv[r], tv[(r + 1) % 3], tv[(r + 2) % 3]]
+            })
+            .collect();
+        let mut tri_ref: [Vec<f64>; 4] = Default::default();
+        for t in &tri {
+            let r = triangle_reference(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]);
+            for k in 0..4 {
+                tri_ref[k].push(r[k]);
+            }
+        }
+        // Edge slots: j → triangle j's v0 → v1, T + j → triangle j's v2 → v0.
+        let index: std::collections::HashMap<(u32, u32), u32> = reference
+            .edges
+            .iter()
+            .enumerate()
+            .map(|(i, e)| ((e.v[0].min(e.v[1]), e.v[0].max(e.v[1])), i as u32))
+            .collect();
+        let edge_of = |a: u32, b: u32| index[&(a.min(b), a.max(b))] as usize;
+        let ne = reference.edges.len();
+        let mut slot_of = vec![u32::MAX; ne];
+        let mut edge_v: [Vec<u32>; 4] = Default::default();
+        let mut slot_theta = Vec::with_capacity(ne);
+        let mut slot_d = Vec::with_capacity(ne);
+        let slots = (0..nt)
+            .map(|j| (j, 0, 1))
+            .chain((0..n_pair).map(|j| (j, 2, 0)));
+        for (s, (j, ka, kb)) in slots.enumerate() {
+            let (a, b) = (tri[j][ka], tri[j][kb]);
+            let i = edge_of(a, b);
+            let e = &reference.edges[i];
+            let other = if owner[i] == e.tri[0] {
+                e.tri[1]
+            } else {
+                e.tri[0]
+            };
+            debug_assert_eq!(internal[owner[i] as usize], j as u32);
+            for (k, v) in [a, b, j as u32, internal[other as usize]]
+                .into_iter()
+                .enumerate()
+            {
+                edge_v[k].push(v);
+            }
+            slot_theta.push(theta_eq[i]);
+            slot_d.push(if other == e.tri[0] {
+                e.opp[0]
+            } else {
+                e.opp[1]
+            });
+            slot_of[i] = s as u32;
+        }
+        assert_eq!(slot_theta.len(), ne, "E = 3T/2 on a closed mesh");
+        let slot = |a: u32, b: u32| slot_of[edge_of(a, b)];
+        let tri_edges = tri
+            .iter()
+            .map(|t| [slot(t[0], t[1]), slot(t[0], t[2]), slot(t[1], t[2])])
+            .collect();
+        let tri_v = [0, 1, 2].map(|k| tri.iter().map(|t| t[k]).collect());
         let mut m = CellModel {
             params,
             edge_v,
             tri_v,
             n_vertices: x.len(),
             triangles: reference.triangles.clone(),
+            tri,
             tri_ref,
             tri_edges,
             edges,
+            n_pair,
             theta_eq,
+            slot_theta,
+            slot_d,
             area0: 0.0,
             volume0: 0.0,
         };
@@ -303,8 +433,9 @@ impl CellModel {
             let mut xs = std::mem::take(&mut s.xs);
             load_positions(&mut xs, x);
             let x = &xs[..];
-            // Edge vectors and normals for all terms, the totals A and V for the penalties.
-            let (a, v) = self.normal_sweep(x, s);
+            // Edge vectors and normals for all terms, the totals A and V for the penalties (and
+            // in the vector kernel, most of the bending).
+            let (a, v) = self.normal_sweep_with(x, s, true);
             let mut energy = 0.0;
             let (mut tension, mut pressure) = (0.0, 0.0);
             if area_on {
@@ -337,23 +468,39 @@ impl CellModel {
     /// triangle and returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
-        self.normal_sweep_with(x, s, true)
+        self.normal_sweep_fused(x, s, true, false)
     }
 
-    /// `normal_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    /// `normal_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable);
+    /// with bending on, the kernel also does the bending sweep of the edges its triangles own.
     fn normal_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> (f64, f64) {
+        self.normal_sweep_fused(x, s, simd, self.params.kappa_b != 0.0)
+    }
+
+    /// `normal_sweep_with`, the bending part of the kernel only if `bend`.
+    fn normal_sweep_fused(&self, x: &[Acc], s: &mut Scratch, simd: bool, bend: bool) -> (f64, f64) {
         let xr = x[0].0;
         let last = x.len() - 1;
-        let nt = self.triangles.len();
+        let nt = self.tri.len();
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
         let mut start = 0;
+        s.bend = ([0.0; LANES], [0, 0]);
         #[cfg(target_arch = "x86_64")]
         if simd && has_avx512() {
+            let kb = 3f64.sqrt() * self.params.kappa_b;
+            let edges = BendEdges {
+                d: &self.slot_d,
+                theta_eq: &self.slot_theta,
+                n_pair: if bend { self.n_pair } else { 0 },
+                kb,
+            };
             // SAFETY: the CPU supports the kernel's target features (checked above).
             (acc_a, acc_v, start) =
-                unsafe { normal_avx512(x, &self.tri_v, &mut s.metric, &mut s.nrm, &mut s.rn) };
+                unsafe { normal_avx512(x, &self.tri_v, bend.then_some(edges), s) };
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = bend;
         #[cfg(not(target_arch = "x86_64"))]
         let _ = simd;
         let [t0, t1, t2] = &self.tri_v;
@@ -403,27 +550,44 @@ impl CellModel {
     /// `bending_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
     fn bending_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
+        let nt = self.tri.len();
+        let ne = self.slot_theta.len();
         let mut acc = [0.0; LANES];
-        let mut start = 0;
+        // Slots of the edges v0 → v1 and of the edges v2 → v0 left to the portable loop.
+        let mut rest = [0..nt, nt..ne];
         #[cfg(target_arch = "x86_64")]
         if simd && has_avx512() {
-            // SAFETY: the CPU supports the kernel's target features (checked above).
-            let (e, done) =
-                unsafe { bending_avx512(x, &s.nrm, &self.edge_v, &self.theta_eq, &mut s.q, kb) };
+            // The normal kernel did the first slots of both kinds (see `normal_avx512`).
+            let (e, [da, db]) = s.bend;
             acc = e;
-            start = done;
+            rest[0].start += da.min(nt);
+            rest[1].start += db.min(ne - nt);
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = simd;
+        for r in rest {
+            self.bending_portable(x, s, r, kb, &mut acc);
+        }
+        acc.iter().sum()
+    }
+
+    /// The portable bending loop over the edge slots `slots`, energies added into `acc`.
+    fn bending_portable(
+        &self,
+        x: &[Acc],
+        s: &mut Scratch,
+        slots: std::ops::Range<usize>,
+        kb: f64,
+        acc: &mut [f64; LANES],
+    ) {
         let lastv = x.len() - 1;
         let lastt = s.nrm.len() - 1;
         let mut ev = [[0.0; BLOCK]; 3];
         let mut n1 = [[0.0; BLOCK]; 3];
         let mut n2 = [[0.0; BLOCK]; 3];
         let mut en = [0.0; BLOCK];
-        let ne = self.theta_eq.len();
-        for b0 in (start..ne).step_by(BLOCK) {
-            let r = b0..(b0 + BLOCK).min(ne);
+        for b0 in slots.clone().step_by(BLOCK) {
+            let r = b0..(b0 + BLOCK).min(slots.end);
             let n = r.len();
             let [va, vb, ta, tb] = self.edge_v.each_ref().map(|v| &v[r.clone()]);
             for j in 0..n {
@@ -437,7 +601,7 @@ impl CellModel {
                     n2[k][j] = nb[k];
                 }
             }
-            let th0 = &self.theta_eq[r.clone()];
+            let th0 = &self.slot_theta[r.clone()];
             let q = &mut s.q[r];
             for j in 0..n {
                 let e = [ev[0][j], ev[1][j], ev[2][j]];
@@ -451,9 +615,8 @@ impl CellModel {
                 en[j] = kd * d;
                 q[j] = 2.0 * kd * il;
             }
-            lane_sum(&mut acc, &en[..n]);
+            lane_sum(acc, &en[..n]);
         }
-        acc.iter().sum()
     }
 
     fn force_sweep_any<S: StrainEnergy>(
@@ -530,7 +693,7 @@ impl CellModel {
         let n_v = self.n_vertices;
         let (x, last) = (&x[..n_v], n_v.saturating_sub(1));
         for (b, (tris, tedges)) in self
-            .triangles
+            .tri
             .chunks(BLOCK)
             .zip(self.tri_edges.chunks(BLOCK))
             .enumerate()
@@ -538,9 +701,14 @@ impl CellModel {
             let n = tris.len();
             let r = b * BLOCK..b * BLOCK + n;
             if BEND {
+                // The edge v0 → v1 of triangle j is slot j (contiguous); the other two are
+                // gathered (clamped: the slots are below the edge count by construction).
+                let q = &s.q[..self.slot_theta.len()];
+                let lastq = q.len().saturating_sub(1);
+                qe[0][..n].copy_from_slice(&q[r.clone()]);
                 for (j, te) in tedges.iter().enumerate() {
-                    for k in 0..3 {
-                        qe[k][j] = s.q[te[k] as usize];
+                    for k in 1..3 {
+                        qe[k][j] = q[(te[k] as usize).min(lastq)];
                     }
                 }
             }
@@ -635,7 +803,7 @@ impl CellModel {
         if p.shear_active() {
             let sk = p.skalak();
             let nh = p.neo_hookean();
-            for (i, t) in self.triangles.iter().enumerate() {
+            for (i, t) in self.tri.iter().enumerate() {
                 let r: TriangleRef = [0, 1, 2, 3].map(|k| self.tri_ref[k][i]);
                 let x0 = x[t[0] as usize];
                 let e1 = sub(x[t[1] as usize], x0);
@@ -677,173 +845,133 @@ fn has_avx512() -> bool {
         && std::arch::is_x86_feature_detected!("fma")
 }
 
-/// The bending sweep (see `CellModel::bending_sweep_with`) over the first ⌊ne/8⌋·8 edges,
-/// eight per step with AVX-512: the vertex and normal gathers straight into registers (the
-/// portable loop must store them to block buffers, and LLVM does not vectorise the gathers of
-/// this loop), and 1/|e| and the atan2 reciprocal from the 14-bit estimates refined by two Newton
-/// steps (relative error ~1e-16, as the divisions) instead of the divider. The atan2 is that of
-/// `bending::atan2_inv`. Returns the energy's eight lane sums and the number of edges done; q
-/// of those edges is written to `q`.
-///
-/// # Safety
-/// The CPU must support AVX-512F, AVX2 and FMA. Every index is clamped to its array before a
-/// gather (as the portable loop's `min`), so no gather reads outside `x` or `nrm`; the edge
-/// arrays, `theta_eq` and `q` are read and written below the shortest of their lengths only.
+/// What the normal kernel needs for the bending of the edges its triangles own: per edge slot
+/// the vertex d of the neighbour triangle (b, a, d) and θ^eq, the number of triangles owning
+/// two edges, and √3 κ_B.
+#[cfg(target_arch = "x86_64")]
+struct BendEdges<'a> {
+    d: &'a [u32],
+    theta_eq: &'a [f64],
+    n_pair: usize,
+    kb: f64,
+}
+
+/// Bending of eight edges with AVX-512: from y = (N1 × N2)·e, |e|² and N1·N2, the energies
+/// √3 κ_B (θ − θ^eq)² added into `eacc`, and q = 2√3 κ_B (θ − θ^eq)/|e| returned. 1/|e| and the
+/// atan2 reciprocal come from the 14-bit estimates refined by two Newton steps (relative error
+/// ~1e-16, as the divisions) instead of the divider; the atan2 is that of `bending::atan2_inv`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn bending_avx512(
-    x: &[Acc],
-    nrm: &[Acc],
-    ev: &[Vec<u32>; 4],
-    theta_eq: &[f64],
-    q: &mut [f64],
+#[inline]
+fn bend8(
+    y: std::arch::x86_64::__m512d,
+    l2: std::arch::x86_64::__m512d,
+    n1n2: std::arch::x86_64::__m512d,
+    theta_eq: std::arch::x86_64::__m512d,
     kb: f64,
-) -> ([f64; LANES], usize) {
+    eacc: &mut std::arch::x86_64::__m512d,
+) -> std::arch::x86_64::__m512d {
     use std::arch::x86_64::*;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
     const MOREBITS: f64 = 6.123_233_995_736_766e-17;
-    let ne = ev
-        .iter()
-        .map(|v| v.len())
-        .chain([theta_eq.len(), q.len()])
-        .min()
-        .unwrap_or(0);
-    let n8 = ne / 8 * 8;
-    if n8 == 0 || x.is_empty() || nrm.is_empty() {
-        return ([0.0; LANES], 0);
-    }
-    let xp = x.as_ptr() as *const f64;
-    let np = nrm.as_ptr() as *const f64;
-    let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
-    let tmax = _mm256_set1_epi32((nrm.len() - 1).min(i32::MAX as usize / 4) as i32);
     let c = |v: f64| _mm512_set1_pd(v);
     let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
     let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
-    let ld = |v: &Vec<u32>, j: usize, max: __m256i| {
-        // Clamped, then ×4: the index of the first f64 of an `Acc`.
-        _mm256_slli_epi32::<2>(_mm256_min_epu32(
-            _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
-            max,
-        ))
-    };
-    let gather3 = |p: *const f64, i: __m256i| {
-        [
-            _mm512_i32gather_pd::<8>(i, p),
-            _mm512_i32gather_pd::<8>(i, p.add(1)),
-            _mm512_i32gather_pd::<8>(i, p.add(2)),
-        ]
-    };
     let sign = _mm512_castpd_si512(c(-0.0));
-    let mut eacc = _mm512_setzero_pd();
-    let mut j = 0;
-    while j < n8 {
-        let xa = gather3(xp, ld(&ev[0], j, vmax));
-        let xb = gather3(xp, ld(&ev[1], j, vmax));
-        let a = gather3(np, ld(&ev[2], j, tmax));
-        let b = gather3(np, ld(&ev[3], j, tmax));
-        let e = [0, 1, 2].map(|k| _mm512_sub_pd(xb[k], xa[k]));
-        let cr = [
-            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
-            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
-            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
-        ];
-        let dot = |u: &[__m512d; 3], v: &[__m512d; 3]| {
-            _mm512_fmadd_pd(
-                u[0],
-                v[0],
-                _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
-            )
-        };
-        let y = dot(&cr, &e);
-        let l2 = dot(&e, &e);
-        // 1/|e| by two Newton steps from the estimate: il ← il (3/2 − (l2/2) il²).
-        let h = _mm512_mul_pd(c(0.5), l2);
-        let mut il = _mm512_rsqrt14_pd(l2);
-        for _ in 0..2 {
-            il = _mm512_mul_pd(il, _mm512_fnmadd_pd(h, _mm512_mul_pd(il, il), c(1.5)));
-        }
-        let xx = _mm512_mul_pd(dot(&a, &b), _mm512_mul_pd(l2, il));
-        // atan2(y, xx) as in `atan2_inv`, selects as masks.
-        let ax = _mm512_abs_pd(xx);
-        let ay = _mm512_abs_pd(y);
-        let swap = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(ay, ax);
-        let num = _mm512_mask_blend_pd(swap, ay, ax);
-        let den = _mm512_mask_blend_pd(swap, ax, ay);
-        let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(den, c(0.0));
-        let den = _mm512_mask_blend_pd(zero, den, c(1.0));
-        let ex = _mm512_sub_pd(c(0.0), _mm512_getexp_pd(den));
-        let num = _mm512_scalef_pd(num, ex);
-        let den = _mm512_scalef_pd(den, ex);
-        let big = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(num, _mm512_mul_pd(c(0.66), den));
-        let n = _mm512_mask_blend_pd(big, num, _mm512_sub_pd(num, den));
-        let d = _mm512_mask_blend_pd(big, den, _mm512_add_pd(num, den));
-        let base = _mm512_maskz_mov_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
-        let u = _mm512_mul_pd(n, n);
-        let w = _mm512_mul_pd(d, d);
-        let w2 = _mm512_mul_pd(w, w);
-        let w3 = _mm512_mul_pd(w2, w);
-        let w4 = _mm512_mul_pd(w2, w2);
-        let w5 = _mm512_mul_pd(w4, w);
-        let ph = _mm512_fmadd_pd(p3, w, _mm512_mul_pd(p4, u));
-        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p2, w2));
-        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p1, w3));
-        let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p0, w4));
-        let qh = _mm512_fmadd_pd(q4, w, u);
-        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q3, w2));
-        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q2, w3));
-        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q1, w4));
-        let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q0, w5));
-        let dq = _mm512_mul_pd(d, qh);
-        // 1/dq by two Newton steps from the estimate: rs ← rs (2 − dq rs).
-        let mut rs = _mm512_rcp14_pd(dq);
-        for _ in 0..2 {
-            rs = _mm512_mul_pd(rs, _mm512_fnmadd_pd(dq, rs, c(2.0)));
-        }
-        let r = _mm512_fmadd_pd(_mm512_mul_pd(n, _mm512_fmadd_pd(u, ph, qh)), rs, base);
-        let r = _mm512_mask_sub_pd(r, swap, c(FRAC_PI_2 + MOREBITS), r);
-        let neg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(xx, c(0.0));
-        let r = _mm512_mask_sub_pd(r, neg, c(PI + 2.0 * MOREBITS), r);
-        let th = _mm512_castsi512_pd(_mm512_or_si512(
-            _mm512_castpd_si512(r),
-            _mm512_and_si512(_mm512_castpd_si512(y), sign),
-        ));
-        // d = θ − θ^eq wrapped into (−π, π].
-        let dth = _mm512_sub_pd(th, _mm512_loadu_pd(theta_eq.as_ptr().add(j)));
-        let hi = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(dth, c(PI));
-        let lo = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(dth, c(-PI));
-        let dth = _mm512_mask_sub_pd(dth, hi, dth, c(2.0 * PI));
-        let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
-        let kd = _mm512_mul_pd(c(kb), dth);
-        eacc = _mm512_fmadd_pd(kd, dth, eacc);
-        let qv = _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il);
-        _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
-        j += 8;
+    // 1/|e| by two Newton steps from the estimate: il ← il (3/2 − (l2/2) il²).
+    let h = _mm512_mul_pd(c(0.5), l2);
+    let mut il = _mm512_rsqrt14_pd(l2);
+    for _ in 0..2 {
+        il = _mm512_mul_pd(il, _mm512_fnmadd_pd(h, _mm512_mul_pd(il, il), c(1.5)));
     }
-    let mut out = [0.0; LANES];
-    _mm512_storeu_pd(out.as_mut_ptr(), eacc);
-    (out, n8)
+    let xx = _mm512_mul_pd(n1n2, _mm512_mul_pd(l2, il));
+    // atan2(y, xx) as in `atan2_inv`, selects as masks.
+    let ax = _mm512_abs_pd(xx);
+    let ay = _mm512_abs_pd(y);
+    let swap = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(ay, ax);
+    let num = _mm512_mask_blend_pd(swap, ay, ax);
+    let den = _mm512_mask_blend_pd(swap, ax, ay);
+    let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(den, c(0.0));
+    let den = _mm512_mask_blend_pd(zero, den, c(1.0));
+    let ex = _mm512_sub_pd(c(0.0), _mm512_getexp_pd(den));
+    let num = _mm512_scalef_pd(num, ex);
+    let den = _mm512_scalef_pd(den, ex);
+    let big = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(num, _mm512_mul_pd(c(0.66), den));
+    let n = _mm512_mask_blend_pd(big, num, _mm512_sub_pd(num, den));
+    let d = _mm512_mask_blend_pd(big, den, _mm512_add_pd(num, den));
+    let base = _mm512_maskz_mov_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
+    let u = _mm512_mul_pd(n, n);
+    let w = _mm512_mul_pd(d, d);
+    let w2 = _mm512_mul_pd(w, w);
+    let w3 = _mm512_mul_pd(w2, w);
+    let w4 = _mm512_mul_pd(w2, w2);
+    let w5 = _mm512_mul_pd(w4, w);
+    let ph = _mm512_fmadd_pd(p3, w, _mm512_mul_pd(p4, u));
+    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p2, w2));
+    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p1, w3));
+    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p0, w4));
+    let qh = _mm512_fmadd_pd(q4, w, u);
+    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q3, w2));
+    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q2, w3));
+    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q1, w4));
+    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q0, w5));
+    let dq = _mm512_mul_pd(d, qh);
+    // 1/dq by two Newton steps from the estimate: rs ← rs (2 − dq rs).
+    let mut rs = _mm512_rcp14_pd(dq);
+    for _ in 0..2 {
+        rs = _mm512_mul_pd(rs, _mm512_fnmadd_pd(dq, rs, c(2.0)));
+    }
+    let r = _mm512_fmadd_pd(_mm512_mul_pd(n, _mm512_fmadd_pd(u, ph, qh)), rs, base);
+    let r = _mm512_mask_sub_pd(r, swap, c(FRAC_PI_2 + MOREBITS), r);
+    let neg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(xx, c(0.0));
+    let r = _mm512_mask_sub_pd(r, neg, c(PI + 2.0 * MOREBITS), r);
+    let th = _mm512_castsi512_pd(_mm512_or_si512(
+        _mm512_castpd_si512(r),
+        _mm512_and_si512(_mm512_castpd_si512(y), sign),
+    ));
+    // d = θ − θ^eq wrapped into (−π, π].
+    let dth = _mm512_sub_pd(th, theta_eq);
+    let hi = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(dth, c(PI));
+    let lo = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(dth, c(-PI));
+    let dth = _mm512_mask_sub_pd(dth, hi, dth, c(2.0 * PI));
+    let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
+    let kd = _mm512_mul_pd(c(kb), dth);
+    *eacc = _mm512_fmadd_pd(kd, dth, *eacc);
+    let qv = _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il);
+    qv
 }
 
 /// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
 /// eight per step with AVX-512: vertex gathers into registers, 1/|N| from the 14-bit estimate
-/// refined by two Newton steps instead of a square root and a division, the normals scattered
-/// into their padded slots, and the area and volume sums kept in registers. Returns the eight
-/// lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
+/// refined by two Newton steps instead of a square root and a division, the normals transposed
+/// into their padded slots, and the area and volume sums kept in registers. With `bend`, the
+/// same step does the bending of the edges these triangles own (slot j: edge v0 → v1 of
+/// triangle j; slot T + j for j below the pairs: edge v2 → v0): the own normal and edge vector
+/// are at hand, the neighbour's normal N2 = (x_d − x_a) × e comes from one more vertex gather,
+/// and q goes to `s.q`, the energy's lane sums and the slots done to `s.bend`. Returns the
+/// eight lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
 ///
 /// # Safety
 /// The CPU must support AVX-512F, AVX2 and FMA. Every vertex index is clamped to `x` before a
-/// gather (as the portable loop's `min`); all writes go to indices below the shortest output
-/// length.
+/// gather (as the portable loop's `min`); all other reads and writes go to indices below the
+/// shortest length of their arrays.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn normal_avx512(
     x: &[Acc],
     tri_v: &[Vec<u32>; 3],
-    metric: &mut [Vec<f64>; 3],
-    nrm: &mut [Acc],
-    rn: &mut [f64],
+    bend: Option<BendEdges>,
+    s: &mut Scratch,
 ) -> ([f64; LANES], [f64; LANES], usize) {
     use std::arch::x86_64::*;
+    let Scratch {
+        metric,
+        nrm,
+        rn,
+        q,
+        bend: bend_out,
+        ..
+    } = s;
     let nt = tri_v
         .iter()
         .map(|v| v.len())
@@ -855,11 +983,24 @@ unsafe fn normal_avx512(
     if n8 == 0 || x.is_empty() {
         return ([0.0; LANES], [0.0; LANES], 0);
     }
+    // Pass A (slots 0..n8) needs d, θ^eq and q up to n8; pass B (slots T..T + np8) up to T + np8.
+    let (bend, np8) = match bend {
+        Some(b) if b.d.len().min(b.theta_eq.len()).min(q.len()) >= n8 => {
+            let room =
+                b.d.len()
+                    .min(b.theta_eq.len())
+                    .min(q.len())
+                    .saturating_sub(nt);
+            let np8 = b.n_pair.min(room).min(n8) / 8 * 8;
+            (Some(b), np8)
+        }
+        _ => (None, 0),
+    };
     let c = |v: f64| _mm512_set1_pd(v);
     let xp = x.as_ptr() as *const f64;
     let np = nrm.as_mut_ptr() as *mut f64;
     let vmax = _mm256_set1_epi32((x.len() - 1).min(i32::MAX as usize / 4) as i32);
-    let ld = |v: &Vec<u32>, j: usize| {
+    let ld = |v: &[u32], j: usize| {
         // Clamped, then ×4: the index of the first f64 of an `Acc`.
         _mm256_slli_epi32::<2>(_mm256_min_epu32(
             _mm256_loadu_si256(v.as_ptr().add(j) as *const __m256i),
@@ -880,9 +1021,39 @@ unsafe fn normal_avx512(
             _mm512_fmadd_pd(u[1], v[1], _mm512_mul_pd(u[2], v[2])),
         )
     };
+    let cross = |a: &[__m512d; 3], b: &[__m512d; 3]| {
+        [
+            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
+            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
+            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
+        ]
+    };
+    let sub = |a: &[__m512d; 3], b: &[__m512d; 3]| [0, 1, 2].map(|k| _mm512_sub_pd(a[k], b[k]));
+    // Bending of eight edges a → b with e = x_b − x_a, |e|² = l2, the own normal n1 and the
+    // neighbour's third vertex xd; q stored at slot j.
+    let mut eacc = _mm512_setzero_pd();
+    let mut edge8 = |b: &BendEdges,
+                     j: usize,
+                     xa: &[__m512d; 3],
+                     e: &[__m512d; 3],
+                     l2: __m512d,
+                     n1: &[__m512d; 3]| {
+        let xd = gather3(ld(b.d, j));
+        let n2 = cross(&sub(&xd, xa), e);
+        let y = dot(&cross(n1, &n2), e);
+        let th0 = _mm512_loadu_pd(b.theta_eq.as_ptr().add(j));
+        let qv = bend8(y, l2, dot(n1, &n2), th0, b.kb, &mut eacc);
+        _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
+    };
     let xr = [c(x[0].0[0]), c(x[0].0[1]), c(x[0].0[2])];
-    // Slot of lane k's normal in `nrm`, in f64s: 4 k.
-    let slot = _mm256_slli_epi32::<2>(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    // Transpose of the normals into padded rows: [x0 y0 x1 y1 ..] from x, y; [z0 0 z1 0 ..]
+    // from z; then two padded rows per register.
+    let ixy = |h: i64| _mm512_setr_epi64(h, 8 + h, h + 1, 9 + h, h + 2, 10 + h, h + 3, 11 + h);
+    let (ixy_lo, ixy_hi) = (ixy(0), ixy(4));
+    let iz = |h: i64| _mm512_setr_epi64(h, 0, h + 1, 0, h + 2, 0, h + 3, 0);
+    let (iz_lo, iz_hi) = (iz(0), iz(4));
+    let irow = |h: i64| _mm512_setr_epi64(h, h + 1, 8 + h, 9 + h, h + 2, h + 3, 10 + h, 11 + h);
+    let (irow_lo, irow_hi) = (irow(0), irow(4));
     let [g11, g12, g22] = metric;
     let mut acc_a = _mm512_setzero_pd();
     let mut acc_v = _mm512_setzero_pd();
@@ -891,16 +1062,13 @@ unsafe fn normal_avx512(
         let x0 = gather3(ld(&tri_v[0], j));
         let x1 = gather3(ld(&tri_v[1], j));
         let x2 = gather3(ld(&tri_v[2], j));
-        let a = [0, 1, 2].map(|k| _mm512_sub_pd(x1[k], x0[k]));
-        let b = [0, 1, 2].map(|k| _mm512_sub_pd(x2[k], x0[k]));
-        _mm512_storeu_pd(g11.as_mut_ptr().add(j), dot(&a, &a));
+        let a = sub(&x1, &x0);
+        let b = sub(&x2, &x0);
+        let (d11, d22) = (dot(&a, &a), dot(&b, &b));
+        _mm512_storeu_pd(g11.as_mut_ptr().add(j), d11);
         _mm512_storeu_pd(g12.as_mut_ptr().add(j), dot(&a, &b));
-        _mm512_storeu_pd(g22.as_mut_ptr().add(j), dot(&b, &b));
-        let nv = [
-            _mm512_fmsub_pd(a[1], b[2], _mm512_mul_pd(a[2], b[1])),
-            _mm512_fmsub_pd(a[2], b[0], _mm512_mul_pd(a[0], b[2])),
-            _mm512_fmsub_pd(a[0], b[1], _mm512_mul_pd(a[1], b[0])),
-        ];
+        _mm512_storeu_pd(g22.as_mut_ptr().add(j), d22);
+        let nv = cross(&a, &b);
         let n2 = dot(&nv, &nv);
         // 1/|N| by two Newton steps from the estimate: r ← r (3/2 − (n2/2) r²).
         let h = _mm512_mul_pd(c(0.5), n2);
@@ -910,14 +1078,38 @@ unsafe fn normal_avx512(
         }
         _mm512_storeu_pd(rn.as_mut_ptr().add(j), r);
         acc_a = _mm512_fmadd_pd(n2, r, acc_a);
-        let y0 = [0, 1, 2].map(|k| _mm512_sub_pd(x0[k], xr[k]));
+        let y0 = sub(&x0, &xr);
         acc_v = _mm512_add_pd(acc_v, dot(&y0, &nv));
         let base = np.add(4 * j);
-        for (k, v) in nv.iter().enumerate() {
-            _mm512_i32scatter_pd::<8>(base.add(k), slot, *v);
+        for (h, (ixy, iz)) in [(ixy_lo, iz_lo), (ixy_hi, iz_hi)].into_iter().enumerate() {
+            let xy = _mm512_permutex2var_pd(nv[0], ixy, nv[1]);
+            let z0 = _mm512_maskz_permutexvar_pd(0x55, iz, nv[2]);
+            let rows = [
+                _mm512_permutex2var_pd(xy, irow_lo, z0),
+                _mm512_permutex2var_pd(xy, irow_hi, z0),
+            ];
+            for (k, r) in rows.into_iter().enumerate() {
+                _mm512_storeu_pd(base.add(16 * h + 8 * k), r);
+            }
+        }
+        if let Some(be) = &bend {
+            // Edge v0 → v1: e = e1, triangle (b, a, d) across it.
+            edge8(be, j, &x0, &a, d11, &nv);
+            if j < np8 {
+                // Edge v2 → v0: e = −e2.
+                let e = [0, 1, 2].map(|k| _mm512_sub_pd(_mm512_setzero_pd(), b[k]));
+                edge8(be, nt + j, &x2, &e, d22, &nv);
+            }
         }
         j += 8;
     }
+    let mut out = [0.0; LANES];
+    _mm512_storeu_pd(out.as_mut_ptr(), eacc);
+    *bend_out = if bend.is_some() {
+        (out, [n8, np8])
+    } else {
+        ([0.0; LANES], [0, 0])
+    };
     let mut a = [0.0; LANES];
     let mut v = [0.0; LANES];
     _mm512_storeu_pd(a.as_mut_ptr(), acc_a);
@@ -959,8 +1151,11 @@ struct Scratch {
     /// Per triangle: the metric g11 = e1·e1, g12 = e1·e2, g22 = e2·e2 of its edge vectors
     /// e1 = x1 − x0, e2 = x2 − x0, written by the normal sweep and read by the force sweep.
     metric: [Vec<f64>; 3],
-    /// Per edge: q = 2√3 κ_B (θ − θ^eq)/|e|.
+    /// Per edge slot: q = 2√3 κ_B (θ − θ^eq)/|e|.
     q: Vec<f64>,
+    /// The bending energy's lane sums over the edge slots the normal kernel did, and how many
+    /// (of the slots v0 → v1, and of the slots v2 → v0); the bending sweep does the rest.
+    bend: ([f64; LANES], [usize; 2]),
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
     /// full-width load and store (mixed 8/16-byte accesses to [f64; 3] stalled store forwarding).
     acc: Vec<Acc>,
