@@ -8,9 +8,11 @@
 //! force); a sweep over the edges computes the bending energy and one scalar per edge from the
 //! cached normals; a second triangle sweep computes all forces together (bending acts along each
 //! triangle's normal, so its edges' scalars become three weights per triangle). A modulus of 0
-//! removes its term from the work entirely. On CPUs with AVX-512 the first two sweeps run as
-//! eight-lane kernels (`normal_avx512`, `bending_avx512`; the portable loops are the fallback and
-//! the tails, and a test holds both to round-off). `energies` is an independent, plain evaluation
+//! removes its term from the work entirely. On CPUs with AVX-512 the first sweep runs as an
+//! eight-lane kernel (`normal_avx512`) that also does the bending of the edges each triangle
+//! owns (every edge is assigned to one of its triangles, see `CellModel`), so the edge sweep
+//! only finishes the tails; the portable loops are the fallback and the tails, and a test holds
+//! both paths to round-off. `energies` is an independent, plain evaluation
 //! of the same energies (libm atan2, no caching, no fused multiply-adds) that the tests
 //! differentiate numerically. `batch_forces` evaluates many cells sharing one reference mesh in
 //! parallel (rayon, one task per cell, each cell writing only its own force slice),
@@ -411,7 +413,8 @@ impl CellModel {
     /// triangle's corners along its normal with weights built from the q of its three edges —
     /// as five scalars per triangle from a branch-free vectorised loop over a block, then
     /// scatter-added into per-vertex padded accumulators (see `force_sweep`). Where the CPU has
-    /// AVX-512, sweeps (1) and (2) run as eight-lane kernels with the gathers in registers.
+    /// AVX-512, sweep (1) runs as an eight-lane kernel with the gathers in registers that also
+    /// does sweep (2) for the edges owned by its triangles (all but the tails).
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -1029,20 +1032,23 @@ unsafe fn normal_avx512(
         ]
     };
     let sub = |a: &[__m512d; 3], b: &[__m512d; 3]| [0, 1, 2].map(|k| _mm512_sub_pd(a[k], b[k]));
-    // Bending of eight edges a → b with e = x_b − x_a, |e|² = l2, the own normal n1 and the
-    // neighbour's third vertex xd; q stored at slot j.
+    // Bending of eight edges a → b of the triangles with edge vectors e1, e2 and normal
+    // N1 = e1 × e2, from w = x_a − x_d (d the neighbour's third vertex, N2 = (x_d − x_a) × e):
+    // by (p × r)·(s × t) = (p·s)(r·t) − (p·t)(r·s) and e·N1 = 0,
+    // y = (N1 × N2)·e = |e|² w·N1 and N1·N2 = c1 e1·w + c2 e2·w with (c1, c2) = (−g12, g11)
+    // for e = e1 and (g22, −g12) for e = −e2; |e|² = l2. q stored at slot j.
     let mut eacc = _mm512_setzero_pd();
     let mut edge8 = |b: &BendEdges,
                      j: usize,
                      xa: &[__m512d; 3],
-                     e: &[__m512d; 3],
                      l2: __m512d,
-                     n1: &[__m512d; 3]| {
-        let xd = gather3(ld(b.d, j));
-        let n2 = cross(&sub(&xd, xa), e);
-        let y = dot(&cross(n1, &n2), e);
+                     (c1, c2): (__m512d, __m512d),
+                     [e1, e2, n1]: [&[__m512d; 3]; 3]| {
+        let w = sub(xa, &gather3(ld(b.d, j)));
+        let y = _mm512_mul_pd(l2, dot(&w, n1));
+        let n1n2 = _mm512_fmadd_pd(c1, dot(&w, e1), _mm512_mul_pd(c2, dot(&w, e2)));
         let th0 = _mm512_loadu_pd(b.theta_eq.as_ptr().add(j));
-        let qv = bend8(y, l2, dot(n1, &n2), th0, b.kb, &mut eacc);
+        let qv = bend8(y, l2, n1n2, th0, b.kb, &mut eacc);
         _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
     };
     let xr = [c(x[0].0[0]), c(x[0].0[1]), c(x[0].0[2])];
@@ -1066,7 +1072,8 @@ unsafe fn normal_avx512(
         let b = sub(&x2, &x0);
         let (d11, d22) = (dot(&a, &a), dot(&b, &b));
         _mm512_storeu_pd(g11.as_mut_ptr().add(j), d11);
-        _mm512_storeu_pd(g12.as_mut_ptr().add(j), dot(&a, &b));
+        let d12 = dot(&a, &b);
+        _mm512_storeu_pd(g12.as_mut_ptr().add(j), d12);
         _mm512_storeu_pd(g22.as_mut_ptr().add(j), d22);
         let nv = cross(&a, &b);
         let n2 = dot(&nv, &nv);
@@ -1093,12 +1100,12 @@ unsafe fn normal_avx512(
             }
         }
         if let Some(be) = &bend {
-            // Edge v0 → v1: e = e1, triangle (b, a, d) across it.
-            edge8(be, j, &x0, &a, d11, &nv);
+            let m12 = _mm512_sub_pd(_mm512_setzero_pd(), d12);
+            // Edge v0 → v1 (e = e1), the triangle (v1, v0, d) across it.
+            edge8(be, j, &x0, d11, (m12, d11), [&a, &b, &nv]);
             if j < np8 {
-                // Edge v2 → v0: e = −e2.
-                let e = [0, 1, 2].map(|k| _mm512_sub_pd(_mm512_setzero_pd(), b[k]));
-                edge8(be, nt + j, &x2, &e, d22, &nv);
+                // Edge v2 → v0 (e = −e2).
+                edge8(be, nt + j, &x2, d22, (d22, m12), [&a, &b, &nv]);
             }
         }
         j += 8;
