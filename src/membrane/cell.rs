@@ -495,7 +495,7 @@ impl CellModel {
             let edges = BendEdges {
                 d: &self.slot_d,
                 theta_eq: &self.slot_theta,
-                n_pair: if bend { self.n_pair } else { 0 },
+                n_pair: self.n_pair,
                 kb,
             };
             // SAFETY: the CPU supports the kernel's target features (checked above).
@@ -940,8 +940,7 @@ fn bend8(
     let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
     let kd = _mm512_mul_pd(c(kb), dth);
     *eacc = _mm512_fmadd_pd(kd, dth, *eacc);
-    let qv = _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il);
-    qv
+    _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il)
 }
 
 /// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
