@@ -280,3 +280,67 @@ fn suspension_is_independent_of_thread_count() {
     let b = go(2);
     assert!(a == b, "thread count changed the result");
 }
+
+/// Largest angle (degrees) between the normals of two neighbouring facets over all cells: 34°
+/// for the r = 4, n = 4 rest shape; a crease or fold shows as 120°–180°.
+fn worst_facet_angle(c: &rheoscope::scene::cells::Cells) -> f64 {
+    let tris = &c.reference.triangles;
+    let normal = |x: &[[f64; 3]], t: &[u32; 3]| {
+        let [a, b, d] = t.map(|v| x[v as usize]);
+        let (u, w) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [d[0] - a[0], d[1] - a[1], d[2] - a[2]],
+        );
+        [
+            u[1] * w[2] - u[2] * w[1],
+            u[2] * w[0] - u[0] * w[2],
+            u[0] * w[1] - u[1] * w[0],
+        ]
+    };
+    let mut worst: f64 = 0.0;
+    for cell in 0..c.n_cells {
+        let x = &c.x[cell * c.nv()..(cell + 1) * c.nv()];
+        for e in &c.reference.edges {
+            let (n1, n2) = (
+                normal(x, &tris[e.tri[0] as usize]),
+                normal(x, &tris[e.tri[1] as usize]),
+            );
+            let dot = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2];
+            let cos = dot
+                / ((n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2])
+                    * (n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2]))
+                    .sqrt();
+            worst = worst.max(cos.clamp(-1.0, 1.0).acos().to_degrees());
+        }
+    }
+    worst
+}
+
+/// The packer leaves cells uncreased: its cells resist bending at least 0.015 ℓ², so that
+/// growth at 45 % does not press the soft r = 4 membranes (κ_B = 8e-4, the paper's reduced
+/// bending) into creases that the sheared run then folds. Measured with `suspension-ht45`'s old
+/// r = 4 cells in 24³, seed 1: worst neighbouring facets 66° with the floor, 134° without
+/// (34° at rest). Bound 90°: a third of the way from the fixed packing to the creased one.
+#[test]
+fn packing_does_not_crease_cells() {
+    use rheoscope::scene::placement::{pack, PackParams};
+    let plan = Plan::load(
+        "suspension-ht45",
+        &sets(&[
+            ("box.size", "[24, 24, 24]"),
+            ("cells.radius", "4.0"),
+            ("cells.mesh_frequency", "4"),
+            ("cells.kappa_b", "0.0008"),
+        ]),
+    )
+    .unwrap();
+    let c = plan.cells.as_ref().unwrap();
+    let size = plan.box_size.unwrap();
+    let contact = ContactParams {
+        kappa_rep: plan.kappa_rep,
+        range: plan.contact_range,
+    };
+    let packed = pack(c, size, plan.seed, &contact, PackParams::default()).unwrap();
+    let worst = worst_facet_angle(&packed);
+    assert!(worst < 90.0, "packed cells creased: {worst:.1}°");
+}
