@@ -284,32 +284,11 @@ fn suspension_is_independent_of_thread_count() {
 /// Largest angle (degrees) between the normals of two neighbouring facets over all cells: 34°
 /// for the r = 4, n = 4 rest shape; a crease or fold shows as 120°–180°.
 fn worst_facet_angle(c: &rheoscope::scene::cells::Cells) -> f64 {
-    let tris = &c.reference.triangles;
-    let normal = |x: &[[f64; 3]], t: &[u32; 3]| {
-        let [a, b, d] = t.map(|v| x[v as usize]);
-        let (u, w) = (
-            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
-            [d[0] - a[0], d[1] - a[1], d[2] - a[2]],
-        );
-        [
-            u[1] * w[2] - u[2] * w[1],
-            u[2] * w[0] - u[0] * w[2],
-            u[0] * w[1] - u[1] * w[0],
-        ]
-    };
     let mut worst: f64 = 0.0;
     for cell in 0..c.n_cells {
-        let x = &c.x[cell * c.nv()..(cell + 1) * c.nv()];
+        let x = c.cell(cell);
         for e in &c.reference.edges {
-            let (n1, n2) = (
-                normal(x, &tris[e.tri[0] as usize]),
-                normal(x, &tris[e.tri[1] as usize]),
-            );
-            let dot = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2];
-            let cos = dot
-                / ((n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2])
-                    * (n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2]))
-                    .sqrt();
+            let cos = rheoscope::scene::health::facet_cos(x, &c.reference.triangles, e);
             worst = worst.max(cos.clamp(-1.0, 1.0).acos().to_degrees());
         }
     }

@@ -149,11 +149,9 @@ pub fn check(
             }
             // A fold: two neighbouring facets whose normals differ by more than 155°, i.e. the
             // membrane lies folded back on itself (rest shapes have dihedral angles below 60°;
-            // coarse cells pressed together in a suspension reach 120° and recover).
+            // r = 6 cells sheared at 45 % reached 127° and recovered).
             for e in &c.reference.edges {
-                let n1 = tri_normal(x, &tris[e.tri[0] as usize]);
-                let n2 = tri_normal(x, &tris[e.tri[1] as usize]);
-                let cos = dot(n1, n2) / (norm(n1) * norm(n2));
+                let cos = facet_cos(x, tris, e);
                 if cos < -0.9 {
                     return Some(issue("triangle", Place::Triangle { cell, triangle: e.tri[0] as usize }, cos, "the membrane folded over (neighbouring facets inverted): the mesh is too coarse for the flow (in dense suspensions cells of r < 6 crease where neighbours press), or the bending modulus too small; use a finer mesh (r ≥ 6 with edges ≈ 1 spacing), a larger κ_B, or a lower shear rate"));
                 }
@@ -217,6 +215,13 @@ fn normal(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
 
 fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// Cosine of the angle between the normals of the two facets beside edge `e` of a cell at `x`.
+pub fn facet_cos(x: &[[f64; 3]], tris: &[[u32; 3]], e: &crate::membrane::mesh::Edge) -> f64 {
+    let n1 = tri_normal(x, &tris[e.tri[0] as usize]);
+    let n2 = tri_normal(x, &tris[e.tri[1] as usize]);
+    dot(n1, n2) / (norm(n1) * norm(n2))
 }
 
 fn tri_normal(x: &[[f64; 3]], t: &[u32; 3]) -> [f64; 3] {
