@@ -371,12 +371,12 @@ fn fit_verdicts(plan: &Plan, c: &crate::preset::CellsPlan, g: &CellGeometry) -> 
 }
 
 /// Smallest RBC radius that held its shape in sheared suspensions (lattice spacings).
-pub const SUSPENSION_MIN_RADIUS: f64 = 6.0;
+const SUSPENSION_MIN_RADIUS: f64 = 6.0;
 
 /// Biconcave cells of r < 6 in a suspension crease and fold where neighbours press. Measured at
 /// Ca = 0.1 up to strain 8 with edges ≈ 1: r = 4 folded at 45 % (strain 3.3 and 4.1) and at 35 %
 /// (strain ≈ 5, both packings with the packer's bending floor); r = 5 at 35 % on one seed of
-/// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 one of one at
+/// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 two of two at
 /// 45 %. The dimple of r = 4 is 0.8 spacings thick, under the IB kernel's reach. A warning, not a
 /// refusal: short and dilute runs of coarse cells finish.
 fn coarse_suspension_verdict(radius: f64) -> Verdict {
