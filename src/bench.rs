@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::contact::CellList;
+use crate::contact::PairList;
 use crate::coupling::Kernel;
 use crate::membrane::mesh::SplitMix64;
 use crate::membrane::{geometry, CellModel};
@@ -166,7 +166,7 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
         reference,
         anchors,
         wall_spring: c.wall_spring,
-        cell_list: (n_cells > 1).then(|| CellList::new(size, range)),
+        pairs: (n_cells > 1).then(|| PairList::new(size, range)),
         placement: None,
         min_distance: f64::INFINITY,
     })

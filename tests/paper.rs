@@ -66,8 +66,10 @@ fn tau_holds_re() {
     }
     let s = |ca| steps_per_strain(ca, ks, r, tau_for(ca, ks, r, re));
     assert!((s(0.01) / s(0.04) - 2.0).abs() < 1e-12);
-    // The quick sweep reproduces the `suspension` preset's τ = 1 at Ca = 0.1 within 0.02.
-    assert!((tau_for(0.1, 0.02, 4.0, 0.3) - 1.0).abs() < 0.02);
+    // The quick sweep reproduces the `suspension` preset's τ = 1 at Ca = 0.1 (its Re is the
+    // preset's own to three digits, hence 1e-3).
+    let quick = PaperSweep::new(true);
+    assert!((tau_for(0.1, 0.02, quick.radius, quick.re) - 1.0).abs() < 1e-3);
     // The full sweep holds the paper's 10 soft and 5 rigid seeds at four haematocrits.
     let full = PaperSweep::new(false);
     let runs = full.runs();

@@ -189,6 +189,73 @@ fn cell_list_contact_equals_brute_force() {
     }
 }
 
+/// The Verlet pair list never misses a pair: over 80 steps of shear (strain 0.004 per step,
+/// the reference motion) plus a drift of every cell (up to 0.01 per step and direction, so that
+/// cells close in on each other by more than the skin) and jitter of every vertex (±0.002),
+/// its forces and closest distance are bit-identical to those of a list rebuilt every step
+/// (partners are summed in index order, whenever the list was built) and agree with the
+/// every-step cell list to round-off (1e-12 of the largest force), while it is rebuilt on only
+/// a few of the steps.
+#[test]
+fn pair_list_never_misses_a_pair() {
+    let (mut x, nv) = crowded();
+    let size = [16, 16, 16];
+    let p = ContactParams {
+        kappa_rep: 1e-3,
+        range: 1.0,
+    };
+    let (gamma, drift, jitter) = (0.004, 0.01, 0.002);
+    let mut rng = rheoscope::membrane::mesh::SplitMix64(11);
+    let pm =
+        |a: f64, rng: &mut rheoscope::membrane::mesh::SplitMix64| a * (2.0 * rng.next_f64() - 1.0);
+    let drifts: Vec<[f64; 3]> = (0..x.len() / nv)
+        .map(|_| [0; 3].map(|_| pm(drift, &mut rng)))
+        .collect();
+    let mut kept = contact::PairList::new(size, p.range);
+    let mut contacts = 0;
+    for step in 0..80 {
+        if step > 0 {
+            for (v, q) in x.iter_mut().enumerate() {
+                q[0] += gamma * (q[2] - 8.0);
+                for (d, c) in q.iter_mut().enumerate() {
+                    *c += drifts[v / nv][d] + pm(jitter, &mut rng);
+                }
+            }
+        }
+        let mut fk = vec![[0.0; 3]; x.len()];
+        let dk = kept.forces(&p, nv, &x, if step > 0 { gamma } else { 0.0 }, &mut fk);
+        let mut ff = vec![[0.0; 3]; x.len()];
+        let df = contact::PairList::new(size, p.range).forces(&p, nv, &x, 0.0, &mut ff);
+        assert!(
+            fk == ff && dk == df,
+            "step {step}: the kept list missed a pair"
+        );
+        let mut fc = vec![[0.0; 3]; x.len()];
+        let dc = contact::cell_forces(&p, &mut CellList::new(size, p.range), nv, &x, &mut fc);
+        assert!(
+            (dk - dc).abs() <= 1e-12,
+            "step {step}: closest {dk} vs {dc}"
+        );
+        let fmax = fc.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in fk.iter().zip(&fc) {
+            for d in 0..3 {
+                assert!(
+                    (a[d] - b[d]).abs() <= 1e-12 * fmax,
+                    "step {step}: {a:?} vs {b:?}"
+                );
+            }
+        }
+        contacts = contacts.max(fc.iter().filter(|v| v.iter().any(|c| *c != 0.0)).count());
+    }
+    assert!(contacts > 50, "only {contacts} vertices in contact");
+    // Each step moves a vertex by up to 0.021 off the reference: a 0.5 skin lasts ≈ 10 steps.
+    assert!(
+        (2..=20).contains(&kept.rebuilds),
+        "{} rebuilds in 80 steps",
+        kept.rebuilds
+    );
+}
+
 fn run(overrides: Vec<Override>, name: &str) -> serde_json::Value {
     let dir = std::env::temp_dir().join(format!("rheoscope-susp-{name}-{}", std::process::id()));
     let req = RunRequest {

@@ -143,12 +143,20 @@ pub struct CellList {
     /// Positions and cells of `items`, in bin order (contiguous reads in the pair loop).
     sorted_x: Vec<[f64; 3]>,
     sorted_cell: Vec<u32>,
+    /// Per bin: the one cell its vertices belong to, [`EMPTY`] or [`MIXED`]. A bin whose
+    /// neighbourhood holds one cell only has no pair to evaluate (most bins of a suspension).
+    tag: Vec<u32>,
     /// Vertex indices by plane of bins (the first counting sort).
     fill: Vec<u32>,
     /// Slot in `items` of every vertex.
     pos_of: Vec<std::sync::atomic::AtomicU32>,
     acc: Vec<[f64; 3]>,
 }
+
+/// [`CellList`] tag of a bin without vertices.
+const EMPTY: u32 = u32::MAX;
+/// [`CellList`] tag of a bin with vertices of more than one cell.
+const MIXED: u32 = u32::MAX - 1;
 
 /// The bins' geometry: counts, widths and the box lengths (x and y periodic).
 #[derive(Clone, Copy, Debug, Default)]
@@ -248,6 +256,7 @@ impl CellList {
             next[k as usize] += 1;
         }
         self.start.resize(nb + 1, 0);
+        self.tag.resize(nb, EMPTY);
         self.items.resize(n, 0);
         self.sorted_x.resize(n, [0.0; 3]);
         self.sorted_cell.resize(n, 0);
@@ -257,20 +266,22 @@ impl CellList {
         {
             let (mut st, mut it) = (&mut self.start[..nb], &mut self.items[..]);
             let (mut sx, mut sc) = (&mut self.sorted_x[..], &mut self.sorted_cell[..]);
+            let mut tg = &mut self.tag[..];
             for k in 0..planes {
                 let m = pstart[k + 1] - pstart[k];
                 let (a, b) = std::mem::take(&mut st).split_at_mut(plane);
                 let (c, d) = std::mem::take(&mut it).split_at_mut(m);
                 let (e, g) = std::mem::take(&mut sx).split_at_mut(m);
                 let (h, i) = std::mem::take(&mut sc).split_at_mut(m);
-                jobs.push((k, a, c, e, h));
-                (st, it, sx, sc) = (b, d, g, i);
+                let (t, u) = std::mem::take(&mut tg).split_at_mut(plane);
+                jobs.push((k, a, c, e, h, t));
+                (st, it, sx, sc, tg) = (b, d, g, i, u);
             }
         }
         let (fill, pos_of, bins) = (&self.fill[..], &self.pos_of[..], &bin_of[..]);
         jobs.into_par_iter().for_each_init(
             || vec![0u32; plane],
-            |count, (k, start, items, sx, sc)| {
+            |count, (k, start, items, sx, sc, tag)| {
                 let verts = &fill[pstart[k]..pstart[k + 1]];
                 count.fill(0);
                 for &v in verts {
@@ -292,6 +303,15 @@ impl CellList {
                     sc[at] = if nv == usize::MAX { 0 } else { (i / nv) as u32 };
                     // Every vertex is in exactly one plane and bin: one store per slot.
                     pos_of[i].store((pstart[k] + at) as u32, Ordering::Relaxed);
+                }
+                // count[b] is now the end of bin b within the plane.
+                for ((t, &st), &end) in tag.iter_mut().zip(start.iter()).zip(count.iter()) {
+                    let cells = &sc[st as usize - pstart[k]..end as usize];
+                    *t = match cells.first() {
+                        None => EMPTY,
+                        Some(&c) if cells.iter().all(|&d| d == c) => c,
+                        Some(_) => MIXED,
+                    };
                 }
             },
         );
@@ -343,6 +363,63 @@ impl CellList {
     }
 }
 
+impl CellList {
+    /// The bins around bin (i, j, k), its own included, as ranges of the sorted arrays (merged
+    /// where consecutive: three bins of a row are one range unless the row wraps), and whether
+    /// any of them holds a vertex of a cell other than the bin's own. A bin whose neighbourhood
+    /// holds one cell only has no pair to evaluate.
+    #[inline]
+    fn around(&self, i: usize, j: usize, k: usize) -> ([(usize, usize); 27], usize, bool) {
+        let nb = self.grid.bins;
+        let (nx, mx) = CellList::neighbours(i, nb[0], true);
+        let (ny, my) = CellList::neighbours(j, nb[1], true);
+        let (nz, mz) = CellList::neighbours(k, nb[2], false);
+        let own = self.tag[self.grid.index([i, j, k])];
+        let mut foreign = own == MIXED;
+        let mut ranges = [(0usize, 0usize); 27];
+        let mut nr = 0;
+        for &kk in &nz[..mz] {
+            for &jj in &ny[..my] {
+                let row = (kk * nb[1] + jj) * nb[0];
+                for &ii in &nx[..mx] {
+                    let t = self.tag[row + ii];
+                    foreign |= t != own && t != EMPTY;
+                    let (rs, re) = (
+                        self.start[row + ii] as usize,
+                        self.start[row + ii + 1] as usize,
+                    );
+                    if nr > 0 && ranges[nr - 1].1 == rs {
+                        ranges[nr - 1].1 = re;
+                    } else {
+                        ranges[nr] = (rs, re);
+                        nr += 1;
+                    }
+                }
+            }
+        }
+        (ranges, nr, foreign)
+    }
+
+    /// Visits the vertex slots of bin plane k in bin order with their neighbour ranges
+    /// (`visit(first, end, ranges)` per non-empty bin whose neighbourhood holds another cell).
+    fn plane_bins(&self, k: usize, mut visit: impl FnMut(usize, usize, &[(usize, usize)])) {
+        let nb = self.grid.bins;
+        for j in 0..nb[1] {
+            for i in 0..nb[0] {
+                let b = self.grid.index([i, j, k]);
+                let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
+                if s == e {
+                    continue;
+                }
+                let (ranges, nr, foreign) = self.around(i, j, k);
+                if foreign {
+                    visit(s, e, &ranges[..nr]);
+                }
+            }
+        }
+    }
+}
+
 /// Adds the repulsion between vertices of different cells to `f` (cell of vertex v: v / `nv`),
 /// using and rebuilding `list`. Gather form: every vertex sums the forces from its neighbours
 /// in a fixed order, in parallel over vertices, so the result is bit-identical for any thread
@@ -383,66 +460,38 @@ pub fn cell_forces(
         .into_par_iter()
         .map(|(k, out)| {
             let base = l.start[k * slab] as usize;
+            // Vertices of bins with no other cell around keep the zero of `acc`.
             let mut dmin2 = f64::INFINITY;
-            let (nz, mz) = CellList::neighbours(k, nb[2], false);
-            let mut ranges = [(0usize, 0usize); 27];
-            for j in 0..nb[1] {
-                let (ny, my) = CellList::neighbours(j, nb[1], true);
-                for i in 0..nb[0] {
-                    let b = l.grid.index([i, j, k]);
-                    let (s, e) = (l.start[b] as usize, l.start[b + 1] as usize);
-                    if s == e {
-                        continue;
-                    }
-                    // The neighbour bins as ranges of the sorted arrays, merged where
-                    // consecutive (three bins of a row are one range unless the row wraps).
-                    let (nx, mx) = CellList::neighbours(i, nb[0], true);
-                    let mut nr = 0;
-                    for &kk in &nz[..mz] {
-                        for &jj in &ny[..my] {
-                            let row = (kk * nb[1] + jj) * nb[0];
-                            for &ii in &nx[..mx] {
-                                let (rs, re) =
-                                    (l.start[row + ii] as usize, l.start[row + ii + 1] as usize);
-                                if nr > 0 && ranges[nr - 1].1 == rs {
-                                    ranges[nr - 1].1 = re;
-                                } else {
-                                    ranges[nr] = (rs, re);
-                                    nr += 1;
-                                }
+            l.plane_bins(k, |s, e, ranges| {
+                for v in s..e {
+                    let xi = l.sorted_x[v];
+                    let ci = l.sorted_cell[v];
+                    let mut a = [0.0; 3];
+                    for &(rs, re) in ranges {
+                        for (xj, &cj) in l.sorted_x[rs..re].iter().zip(&l.sorted_cell[rs..re]) {
+                            // Both wrapped into [0, L): one shift gives the minimum image,
+                            // and the separation stays exactly odd under i ↔ j. The
+                            // distance first and one test after: most candidates are of the
+                            // vertex's own cell or out of range, so the test is predictable.
+                            let d = [
+                                near_image(xi[0] - xj[0], lx),
+                                near_image(xi[1] - xj[1], ly),
+                                xi[2] - xj[2],
+                            ];
+                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            if r2 < r2c && cj != ci {
+                                dmin2 = dmin2.min(r2);
+                                let r = r2.sqrt().max(1e-12);
+                                let sc = p.force(r) / r;
+                                a[0] += sc * d[0];
+                                a[1] += sc * d[1];
+                                a[2] += sc * d[2];
                             }
                         }
                     }
-                    for v in s..e {
-                        let xi = l.sorted_x[v];
-                        let ci = l.sorted_cell[v];
-                        let mut a = [0.0; 3];
-                        for &(rs, re) in &ranges[..nr] {
-                            for (xj, &cj) in l.sorted_x[rs..re].iter().zip(&l.sorted_cell[rs..re]) {
-                                // Both wrapped into [0, L): one shift gives the minimum image,
-                                // and the separation stays exactly odd under i ↔ j. The
-                                // distance first and one test after: most candidates are of the
-                                // vertex's own cell or out of range, so the test is predictable.
-                                let d = [
-                                    near_image(xi[0] - xj[0], lx),
-                                    near_image(xi[1] - xj[1], ly),
-                                    xi[2] - xj[2],
-                                ];
-                                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                if r2 < r2c && cj != ci {
-                                    dmin2 = dmin2.min(r2);
-                                    let r = r2.sqrt().max(1e-12);
-                                    let sc = p.force(r) / r;
-                                    a[0] += sc * d[0];
-                                    a[1] += sc * d[1];
-                                    a[2] += sc * d[2];
-                                }
-                            }
-                        }
-                        out[v - base] = a;
-                    }
+                    out[v - base] = a;
                 }
-            }
+            });
             dmin2
         })
         .reduce(|| f64::INFINITY, f64::min);
@@ -457,6 +506,225 @@ pub fn cell_forces(
         });
     list.acc = acc;
     dmin2.sqrt()
+}
+
+/// Verlet list of the vertex pairs of different cells closer than range + skin, so that the
+/// cell list is rebuilt only every few dozen steps instead of every step.
+///
+/// Rebuild test (exact, for any motion): every vertex moves by S (z_b − L_z/2) x̂ (the imposed
+/// shear, S the strain since the build, z_b its height then) plus a rest N. A pair now closer
+/// than the range d_c was at the build closer than (d_c + 2 N_max)/(1 − |S|), so no pair is
+/// missed while that stays below d_c + skin; the list is rebuilt as soon as it does not.
+/// A vertex sums its partners in ascending index order, so the forces do not depend on when
+/// the list was built: they are bit-identical to a list rebuilt every step (resuming a run
+/// gives the same result as never stopping), and to any thread count.
+#[derive(Debug)]
+pub struct PairList {
+    list: CellList,
+    size: [usize; 3],
+    skin: f64,
+    /// The range the list was built for (NaN: never built).
+    built_range: f64,
+    /// Positions and accumulated strain at the build.
+    x_ref: Vec<[f64; 3]>,
+    strain: f64,
+    /// Vertices with partners, ascending; their partners at `starts[e]..starts[e + 1]`.
+    verts: Vec<u32>,
+    starts: Vec<u32>,
+    partners: Vec<u32>,
+    /// Per listed vertex: its summed force, and whether any partner was within the range.
+    acc: Vec<([f64; 3], bool)>,
+    /// Rebuilds so far.
+    pub rebuilds: u64,
+}
+
+impl PairList {
+    /// Skin in lattice spacings: pairs up to range + skin are listed.
+    pub const SKIN: f64 = 0.5;
+
+    /// An empty list for a box of `size` (built on first use).
+    pub fn new(size: [usize; 3], range: f64) -> PairList {
+        PairList {
+            list: CellList::new(size, range + Self::SKIN),
+            size,
+            skin: Self::SKIN,
+            built_range: f64::NAN,
+            x_ref: Vec::new(),
+            strain: 0.0,
+            verts: Vec::new(),
+            starts: vec![0],
+            partners: Vec::new(),
+            acc: Vec::new(),
+            rebuilds: 0,
+        }
+    }
+
+    /// Listed pairs (each counted from both sides).
+    pub fn len(&self) -> usize {
+        self.partners.len()
+    }
+
+    /// No pairs listed.
+    pub fn is_empty(&self) -> bool {
+        self.partners.is_empty()
+    }
+
+    /// Whether a pair now within `range` may be missing from the list (see the type's doc).
+    fn stale(&self, range: f64, x: &[[f64; 3]]) -> bool {
+        use rayon::prelude::*;
+        if self.built_range != range || self.x_ref.len() != x.len() || self.strain.abs() >= 0.5 {
+            return true;
+        }
+        let (lx, ly, half) = (
+            self.size[0] as f64,
+            self.size[1] as f64,
+            0.5 * self.size[2] as f64,
+        );
+        let s = self.strain;
+        let n2 = x
+            .par_iter()
+            .zip(self.x_ref.par_iter())
+            .with_min_len(4096)
+            .map(|(p, q)| {
+                let d = [
+                    min_image(p[0] - q[0] - s * (q[2] - half), lx),
+                    min_image(p[1] - q[1], ly),
+                    p[2] - q[2],
+                ];
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            })
+            .reduce(|| 0.0, f64::max);
+        // 1e-9: a margin for the round-off of the displacements.
+        range + 2.0 * n2.sqrt() + 1e-9 >= (1.0 - s.abs()) * (range + self.skin)
+    }
+
+    /// Lists every pair of vertices of different cells closer than range + skin.
+    fn rebuild(&mut self, range: f64, nv: usize, x: &[[f64; 3]]) {
+        use rayon::prelude::*;
+        if self.built_range != range {
+            self.list = CellList::new(self.size, range + self.skin);
+        }
+        let l = &mut self.list;
+        l.rebuild_with_cells(x, nv);
+        let l = &*l;
+        let (lx, ly) = (l.grid.len[0], l.grid.len[1]);
+        let cut2 = (range + self.skin).powi(2);
+        // Pairs as (vertex << 32 | partner): sorted, they are the list in canonical order.
+        let mut keys: Vec<u64> = (0..l.grid.bins[2])
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut out = Vec::new();
+                l.plane_bins(k, |s, e, ranges| {
+                    for v in s..e {
+                        let (xi, ci) = (l.sorted_x[v], l.sorted_cell[v]);
+                        let vi = (l.items[v] as u64) << 32;
+                        for &(rs, re) in ranges {
+                            for w in rs..re {
+                                let xj = l.sorted_x[w];
+                                let d = [
+                                    near_image(xi[0] - xj[0], lx),
+                                    near_image(xi[1] - xj[1], ly),
+                                    xi[2] - xj[2],
+                                ];
+                                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < cut2
+                                    && l.sorted_cell[w] != ci
+                                {
+                                    out.push(vi | l.items[w] as u64);
+                                }
+                            }
+                        }
+                    }
+                });
+                out
+            })
+            .collect();
+        keys.par_sort_unstable();
+        self.verts.clear();
+        self.starts.clear();
+        self.partners.clear();
+        for &key in &keys {
+            let v = (key >> 32) as u32;
+            if self.verts.last() != Some(&v) {
+                self.verts.push(v);
+                self.starts.push(self.partners.len() as u32);
+            }
+            self.partners.push(key as u32);
+        }
+        self.starts.push(self.partners.len() as u32);
+        self.x_ref.clear();
+        self.x_ref.extend_from_slice(x);
+        self.strain = 0.0;
+        self.built_range = range;
+        self.rebuilds += 1;
+    }
+
+    /// Adds the repulsion between vertices of different cells to `f` (as [`cell_forces`], whose
+    /// forces these equal to round-off), `strain_step` being the imposed shear strain since the
+    /// last call (the reference motion of the rebuild test). Returns the smallest distance
+    /// between vertices of different cells within the range (`f64::INFINITY` if none).
+    pub fn forces(
+        &mut self,
+        p: &ContactParams,
+        nv: usize,
+        x: &[[f64; 3]],
+        strain_step: f64,
+        f: &mut [[f64; 3]],
+    ) -> f64 {
+        use rayon::prelude::*;
+        if p.kappa_rep == 0.0 && p.range <= 0.0 {
+            return f64::INFINITY;
+        }
+        self.strain += strain_step;
+        if self.stale(p.range, x) {
+            self.rebuild(p.range, nv, x);
+        }
+        let (lx, ly) = (self.size[0] as f64, self.size[1] as f64);
+        let r2c = p.range * p.range;
+        let (starts, partners) = (&self.starts[..], &self.partners[..]);
+        self.acc.resize(self.verts.len(), ([0.0; 3], false));
+        let dmin2 = self
+            .acc
+            .par_iter_mut()
+            .zip(self.verts.par_iter())
+            .enumerate()
+            .with_min_len(256)
+            .map(|(e, (out, &v))| {
+                let xi = x[v as usize];
+                let (mut a, mut hit, mut dmin2) = ([0.0; 3], false, f64::INFINITY);
+                for &j in &partners[starts[e] as usize..starts[e + 1] as usize] {
+                    let xj = x[j as usize];
+                    let d = [
+                        min_image(xi[0] - xj[0], lx),
+                        min_image(xi[1] - xj[1], ly),
+                        xi[2] - xj[2],
+                    ];
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if r2 < r2c {
+                        dmin2 = dmin2.min(r2);
+                        let r = r2.sqrt().max(1e-12);
+                        let sc = p.force(r) / r;
+                        a[0] += sc * d[0];
+                        a[1] += sc * d[1];
+                        a[2] += sc * d[2];
+                        hit = true;
+                    }
+                }
+                *out = (a, hit);
+                dmin2
+            })
+            .reduce(|| f64::INFINITY, f64::min);
+        // Only vertices with a partner in range are touched, so which vertices happen to be
+        // listed does not show in f.
+        for (&v, &(a, hit)) in self.verts.iter().zip(&self.acc) {
+            if hit {
+                let fi = &mut f[v as usize];
+                fi[0] += a[0];
+                fi[1] += a[1];
+                fi[2] += a[2];
+            }
+        }
+        dmin2.sqrt()
+    }
 }
 
 /// The same forces as [`cell_forces`] by brute force over all pairs (O(N²); the reference

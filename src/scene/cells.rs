@@ -3,7 +3,7 @@
 //! cells come first and the wall-layer cells (if any) last: cells `n_cells − wall_cells ..
 //! n_cells` are tied to the walls and never enter the central-region observables.
 
-use crate::contact::{CellList, ContactParams};
+use crate::contact::{ContactParams, PairList};
 use crate::membrane::{geometry, CellModel, MembraneParams, Mesh, ShearLaw};
 use crate::preset::{CellsPlan, OrientationSpec, Population, Shape, ShearLawSpec};
 
@@ -37,7 +37,7 @@ pub struct Cells {
     /// Spring constant tying wall-layer vertices to their anchors (force per length).
     pub wall_spring: f64,
     /// The neighbour search of the cell–cell repulsion; None for a single cell (none needed).
-    pub cell_list: Option<CellList>,
+    pub pairs: Option<PairList>,
     /// What the packer reached (None for a single cell).
     pub placement: Option<super::placement::PlacementReport>,
     /// Smallest distance between vertices of different cells seen in the last contact pass
@@ -99,7 +99,7 @@ impl Cells {
             reference,
             anchors: vec![[0.0; 3]; wall_cells * nv],
             wall_spring: c.wall_spring,
-            cell_list: (n_cells > 1).then(|| CellList::new(size, contact_range)),
+            pairs: (n_cells > 1).then(|| PairList::new(size, contact_range)),
             placement: None,
             min_distance: f64::INFINITY,
         }

@@ -138,10 +138,12 @@ impl World {
             crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
             lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
             contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);
-            if let Some(list) = c.cell_list.as_mut() {
-                // Cell–cell repulsion (only scenes with several cells have a cell list).
-                c.min_distance =
-                    contact::cell_forces(&self.contact, list, c.model.n_vertices(), &c.x, &mut c.f);
+            if let Some(pairs) = c.pairs.as_mut() {
+                // Cell–cell repulsion (only scenes with several cells have a pair list); the
+                // imposed shear of one step is the list's reference motion.
+                let nv = c.model.n_vertices();
+                let shear = self.plan.shear_rate();
+                c.min_distance = pairs.forces(&self.contact, nv, &c.x, shear, &mut c.f);
             }
             if c.wall_cells > 0 {
                 let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();

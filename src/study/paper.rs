@@ -141,16 +141,17 @@ fn sv(k: &str, v: String) -> (String, String) {
 }
 
 impl PaperSweep {
-    /// Quick: the `suspension` preset in a 24³ box with r = 4, n = 4 cells at Ht 35 % and 45 % (soft), 35 %
-    /// rigid at two Ca, and the r = 4 single cell; one seed. Full: the `paper-ht*-{s,r}` presets
+    /// Quick: the `suspension` preset (30³, r = 6, n = 6 cells) at Ht 35 % and 45 % (soft), 35 %
+    /// rigid at two Ca, and the r = 6 single cell; one seed. Full: the `paper-ht*-{s,r}` presets
     /// (100×100×160, r = 9, wall layers) at all four haematocrits with the paper's 10 (soft) and
     /// 5 (rigid) seeds, and the r = 9 single cell of the `single-cell-ca*` presets.
     pub fn new(quick: bool) -> PaperSweep {
         let mut series = Vec::new();
         if quick {
-            // Re 0.3 is the `suspension` preset's own (τ = 1 at Ca = 0.1).
-            let radius = 4.0;
-            let ca = vec![0.01, 0.02, 0.05, 0.1];
+            // Re = 0.432 is the `suspension` preset's own (τ = 1 at Ca = 0.1, r = 6), so the
+            // 35 % soft run at Ca = 0.1 is that preset run longer.
+            let radius = 6.0;
+            let ca = vec![0.005, 0.01, 0.02, 0.05, 0.1];
             for (ht, rigid, ca) in [
                 (0.35, false, ca.clone()),
                 (0.45, false, ca.clone()),
@@ -165,12 +166,8 @@ impl PaperSweep {
                     kappa_s: ks,
                     ca,
                     seeds: vec![1],
-                    // The quick study's own cells and box (the `suspension` preset itself
-                    // moved to r = 6, which this study has not been re-run with yet).
+                    // The preset's r = 6, n = 6 cells in 30³ (r = 4 cells fold at 45 %).
                     extra: vec![
-                        sv("box.size", "[24, 24, 24]".into()),
-                        sv("cells.radius", format!("{radius:.1}")),
-                        sv("cells.mesh_frequency", "4".into()),
                         sv("cells.hematocrit", format!("{ht}")),
                         sv("cells.kappa_s", format!("{ks}")),
                         sv(
@@ -178,10 +175,11 @@ impl PaperSweep {
                             format!("{}", 2.5e-3 * ks * radius * radius),
                         ),
                     ],
-                    strain: 8.0,
-                    warmup: 3.0,
-                    // A coarse r = 4 cell holds about 100 nodes³.
-                    cells: (ht * 24f64.powi(3) / 100.0).round() as usize,
+                    // A Jeffery half-turn of a free cell is ≈ 11 strain: 20 strain averaged.
+                    strain: 25.0,
+                    warmup: 5.0,
+                    // An r = 6 cell holds about 335 nodes³.
+                    cells: (ht * 30f64.powi(3) / 335.0).round() as usize,
                 });
             }
             series.push(Series {
@@ -192,7 +190,16 @@ impl PaperSweep {
                 kappa_s: 0.02,
                 ca: vec![0.02, 0.05, 0.1, 0.2, 0.4],
                 seeds: vec![1],
-                extra: vec![],
+                // The suspension cells' resolution, in the single-cell study's quick box.
+                extra: vec![
+                    sv("cells.radius", format!("{radius:.1}")),
+                    sv("cells.mesh_frequency", "6".into()),
+                    sv(
+                        "cells.kappa_b",
+                        format!("{}", 2.5e-3 * 0.02 * radius * radius),
+                    ),
+                    sv("box.size", "[36, 24, 36]".into()),
+                ],
                 strain: 20.0,
                 warmup: 2.0,
                 cells: 1,
@@ -200,7 +207,7 @@ impl PaperSweep {
             PaperSweep {
                 quick,
                 radius,
-                re: 0.3,
+                re: 0.432,
                 series,
             }
         } else {
