@@ -61,6 +61,10 @@ pub struct KernelTiming {
     pub ratio_to_fluid_only: f64,
     /// Milliseconds per step by stage, all threads.
     pub stages: StageTimes,
+    /// Rebuilds of the contact pair list during the timed steps (its cost is in `contact`).
+    pub pair_rebuilds: u64,
+    /// Pairs in the contact list after them (each counted from both sides).
+    pub pairs: usize,
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -172,17 +176,26 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
     })
 }
 
-/// Times `steps` steps of a world after a short warm-up; returns (ms per step, stage times).
-fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes) {
+/// The contact pair list's (rebuilds, pairs) so far.
+fn pair_stats(world: &World) -> (u64, usize) {
+    let p = world.cells.as_ref().and_then(|c| c.pairs.as_ref());
+    p.map_or((0, 0), |p| (p.rebuilds, p.len()))
+}
+
+/// Times `steps` steps of a world after a short warm-up; returns (ms per step, stage times,
+/// contact pair-list rebuilds during the timed steps).
+fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes, u64) {
     for _ in 0..3 {
         world.step();
     }
     world.timers = Some(StageTimes::default());
+    let r0 = pair_stats(world).0;
     let t0 = Instant::now();
     for _ in 0..steps {
         world.step();
     }
     let ms = t0.elapsed().as_secs_f64() * 1e3 / steps as f64;
+    let rebuilds = pair_stats(world).0 - r0;
     let mut st = world.timers.take().unwrap_or_default();
     let n = st.steps.max(1) as f64;
     for v in [
@@ -196,7 +209,7 @@ fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes) {
     ] {
         *v /= n;
     }
-    (ms, st)
+    (ms, st, rebuilds)
 }
 
 /// Times a preset's step, stage by stage: with all threads for each of φ2, φ3 and φ4, with one
@@ -235,25 +248,27 @@ pub fn step(
     fluid_plan.cells = None;
     let mut wf = World::with_cells(&fluid_plan, None);
     let all = pool(threads);
-    let (msf_a, _) = all.install(|| time_world(&mut wf, steps));
+    let (msf_a, ..) = all.install(|| time_world(&mut wf, steps));
     let mut kernels = Vec::new();
     for k in [2u8, 3, 4] {
         world.kernel = Kernel::from_points(k);
-        let (ms, stages) = all.install(|| time_world(&mut world, steps));
-        kernels.push((k, ms, stages));
+        let (ms, stages, rebuilds) = all.install(|| time_world(&mut world, steps));
+        kernels.push((k, ms, stages, rebuilds, pair_stats(&world).1));
     }
     world.kernel = Kernel::from_points(plan.kernel);
-    let (ms1, _) = pool(1).install(|| time_world(&mut world, steps.div_ceil(2).max(1)));
-    let (msf_b, _) = all.install(|| time_world(&mut wf, steps));
+    let (ms1, ..) = pool(1).install(|| time_world(&mut world, steps.div_ceil(2).max(1)));
+    let (msf_b, ..) = all.install(|| time_world(&mut wf, steps));
     let msf = 0.5 * (msf_a + msf_b);
     let nodes = plan.nodes() as f64;
     let by_kernel: Vec<KernelTiming> = kernels
         .into_iter()
-        .map(|(k, ms, stages)| KernelTiming {
+        .map(|(k, ms, stages, pair_rebuilds, pairs)| KernelTiming {
             kernel: format!("phi{k}"),
             ms_per_step: ms,
             ratio_to_fluid_only: ms / msf,
             stages,
+            pair_rebuilds,
+            pairs,
         })
         .collect();
     let main = by_kernel

@@ -824,7 +824,7 @@ pub struct Estimate {
 impl Estimate {
     /// Times the calibration for a plan with a fluid (None: a stretching scene).
     pub fn calibrate(plan: &Plan) -> Option<Estimate> {
-        use crate::contact::{self, CellList, ContactParams};
+        use crate::contact::{self, ContactParams, PairList};
         use crate::coupling::{self, Kernel};
         use crate::fluid::{Fluid, InitialFlow};
         let b = plan.box_size?;
@@ -848,8 +848,9 @@ impl Estimate {
         // (overlap does not matter for the cost), kept inside the walls; for a suspension also a
         // column of k flat cells, one diameter plus the range apart in the periodic x and y and
         // stacked in z at the spacing that gives the box's cell number density, for contact.
-        /// Contact forces, positions and cell list of the column.
-        type Column = (Vec<[f64; 3]>, Vec<[f64; 3]>, CellList);
+        /// Contact forces, positions and pair list of the column (built in the warm-up pass,
+        /// then only checked, as in a run between its rebuilds every few dozen steps).
+        type Column = (Vec<[f64; 3]>, Vec<[f64; 3]>, PairList);
         struct Part {
             g: CellGeometry,
             model: crate::membrane::CellModel,
@@ -899,7 +900,7 @@ impl Estimate {
                             .map(move |p| [p[0] + pitch / 2.0 + s, p[1] + pitch / 2.0, z + p[2]])
                     })
                     .collect();
-                let list = CellList::new([pitch as usize, pitch as usize, h], plan.contact_range);
+                let list = PairList::new([pitch as usize, pitch as usize, h], plan.contact_range);
                 (vec![[0.0; 3]; col.len()], col, list)
             });
             Part {
@@ -947,7 +948,7 @@ impl Estimate {
                 }
                 lap(0, &mut t0, &mut t);
                 if let Some((fc, col, list)) = p.column.as_mut() {
-                    contact::cell_forces(&wall, list, p.g.vertices_per_cell, &col[..], &mut fc[..]);
+                    list.forces(&wall, p.g.vertices_per_cell, &col[..], 0.0, &mut fc[..]);
                 }
                 lap(1, &mut t0, &mut t);
                 let ff = fluid

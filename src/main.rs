@@ -337,6 +337,10 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                             let s = &k.stages;
                             println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.contact, s.spread, s.fluid, s.interpolate, s.advect);
                         }
+                        if let Some(k) = r.by_kernel.first().filter(|_| r.cells > 1) {
+                            let rebuilds: u64 = r.by_kernel.iter().map(|k| k.pair_rebuilds).sum();
+                            println!("  contact: pair list rebuilt {rebuilds} times in {} steps, {} pairs listed", 3 * r.steps, k.pairs);
+                        }
                         println!("  {}: {:.1} MLUPS, {:.1} with 1 thread", r.kernel, r.mlups, r.mlups_1t);
                     }
                     Ok(())

@@ -51,18 +51,22 @@ impl ContactParams {
 
 /// Adds the vertex–wall repulsion (walls at z = 0 and z = `lz`) to `f`.
 pub fn wall_forces(p: &ContactParams, lz: f64, x: &[[f64; 3]], f: &mut [[f64; 3]]) {
+    use rayon::prelude::*;
     if p.kappa_rep == 0.0 {
         return;
     }
-    for (xi, fi) in x.iter().zip(f.iter_mut()) {
-        let z = xi[2];
-        if z < p.range {
-            fi[2] += p.force(z);
-        }
-        if lz - z < p.range {
-            fi[2] -= p.force(lz - z);
-        }
-    }
+    x.par_iter()
+        .zip(f.par_iter_mut())
+        .with_min_len(8192)
+        .for_each(|(xi, fi)| {
+            let z = xi[2];
+            if z < p.range {
+                fi[2] += p.force(z);
+            }
+            if lz - z < p.range {
+                fi[2] -= p.force(lz - z);
+            }
+        });
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -532,8 +536,6 @@ pub struct PairList {
     verts: Vec<u32>,
     starts: Vec<u32>,
     partners: Vec<u32>,
-    /// Per listed vertex: its summed force, and whether any partner was within the range.
-    acc: Vec<([f64; 3], bool)>,
     /// Rebuilds so far.
     pub rebuilds: u64,
 }
@@ -554,7 +556,6 @@ impl PairList {
             verts: Vec::new(),
             starts: vec![0],
             partners: Vec::new(),
-            acc: Vec::new(),
             rebuilds: 0,
         }
     }
@@ -680,49 +681,50 @@ impl PairList {
         }
         let (lx, ly) = (self.size[0] as f64, self.size[1] as f64);
         let r2c = p.range * p.range;
-        let (starts, partners) = (&self.starts[..], &self.partners[..]);
-        self.acc.resize(self.verts.len(), ([0.0; 3], false));
-        let dmin2 = self
-            .acc
-            .par_iter_mut()
-            .zip(self.verts.par_iter())
+        let (verts, starts, partners) = (&self.verts[..], &self.starts[..], &self.partners[..]);
+        // Blocks of vertices in parallel, each adding to its own slice of f. Only vertices with
+        // a partner in range are touched, so which vertices happen to be listed does not show.
+        const BLOCK: usize = 4096;
+        let dmin2 = f
+            .par_chunks_mut(BLOCK)
             .enumerate()
-            .with_min_len(256)
-            .map(|(e, (out, &v))| {
-                let xi = x[v as usize];
-                let (mut a, mut hit, mut dmin2) = ([0.0; 3], false, f64::INFINITY);
-                for &j in &partners[starts[e] as usize..starts[e + 1] as usize] {
-                    let xj = x[j as usize];
-                    let d = [
-                        min_image(xi[0] - xj[0], lx),
-                        min_image(xi[1] - xj[1], ly),
-                        xi[2] - xj[2],
-                    ];
-                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    if r2 < r2c {
-                        dmin2 = dmin2.min(r2);
-                        let r = r2.sqrt().max(1e-12);
-                        let sc = p.force(r) / r;
-                        a[0] += sc * d[0];
-                        a[1] += sc * d[1];
-                        a[2] += sc * d[2];
-                        hit = true;
+            .map(|(b, fb)| {
+                let base = (b * BLOCK) as u32;
+                let lo = verts.partition_point(|&v| v < base);
+                let hi = lo + verts[lo..].partition_point(|&v| v < base + BLOCK as u32);
+                let mut dmin2 = f64::INFINITY;
+                for e in lo..hi {
+                    let v = verts[e] as usize;
+                    let xi = x[v];
+                    let (mut a, mut hit) = ([0.0; 3], false);
+                    for &j in &partners[starts[e] as usize..starts[e + 1] as usize] {
+                        let xj = x[j as usize];
+                        let d = [
+                            min_image(xi[0] - xj[0], lx),
+                            min_image(xi[1] - xj[1], ly),
+                            xi[2] - xj[2],
+                        ];
+                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        if r2 < r2c {
+                            dmin2 = dmin2.min(r2);
+                            let r = r2.sqrt().max(1e-12);
+                            let sc = p.force(r) / r;
+                            a[0] += sc * d[0];
+                            a[1] += sc * d[1];
+                            a[2] += sc * d[2];
+                            hit = true;
+                        }
+                    }
+                    if hit {
+                        let fi = &mut fb[v - base as usize];
+                        fi[0] += a[0];
+                        fi[1] += a[1];
+                        fi[2] += a[2];
                     }
                 }
-                *out = (a, hit);
                 dmin2
             })
             .reduce(|| f64::INFINITY, f64::min);
-        // Only vertices with a partner in range are touched, so which vertices happen to be
-        // listed does not show in f.
-        for (&v, &(a, hit)) in self.verts.iter().zip(&self.acc) {
-            if hit {
-                let fi = &mut f[v as usize];
-                fi[0] += a[0];
-                fi[1] += a[1];
-                fi[2] += a[2];
-            }
-        }
         dmin2.sqrt()
     }
 }
