@@ -115,8 +115,13 @@ impl Stencil {
         ] {
             let i0 = kernel.first(pos[d]);
             // One remainder per direction, then step with a wrap (a division costs more than
-            // the rest of the stencil for φ2).
-            let mut i = i0.rem_euclid(size[d] as i64) as usize;
+            // the rest of the stencil for φ2), and none for the usual start inside the box.
+            let m = size[d] as i64;
+            let mut i = if (0..m).contains(&i0) {
+                i0
+            } else {
+                i0.rem_euclid(m)
+            } as usize;
             for m in 0..n {
                 w[m] = kernel.phi(pos[d] - ((i0 + m as i64) as f64 + 0.5));
                 idx[m] = i;
