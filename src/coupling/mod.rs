@@ -167,6 +167,13 @@ impl Stencil {
     }
 }
 
+thread_local! {
+    /// Per thread: the interleaved force of one spreading task's planes and the rows it
+    /// touched, kept zero between tasks.
+    static SPREAD_BUF: std::cell::RefCell<(Vec<[f64; 3]>, Vec<bool>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
 /// Planes per slab: at least the widest support, so a vertex binned to slab s (by its first z
 /// node) writes only into slabs s and s + 1.
 const SLAB: usize = 4;
@@ -258,40 +265,62 @@ impl Coupler {
                 .zip(rows.par_chunks_mut(span * ny))
                 .enumerate()
                 .for_each(|(c, (((gx, gy), gz), gr))| {
-                    if clear {
+                    let slab = first_plane / SLAB + 2 * c;
+                    let base_row = (first_plane + span * c) * ny;
+                    // The vertices add into this thread's interleaved buffer (one cache line
+                    // per node pair instead of three), which is then moved into the field
+                    // row by row and left zero again.
+                    SPREAD_BUF.with_borrow_mut(|(buf, touched)| {
+                        buf.resize(span * layer, [0.0; 3]);
+                        touched.resize(span * ny, false);
+                        if slab < slabs {
+                            for &v in &order[starts[slab]..starts[slab + 1]] {
+                                let v = v as usize;
+                                let s = Stencil::new(kernel, positions[v], size);
+                                let f = forces[v];
+                                for c in 0..s.nz {
+                                    for b in 0..s.n {
+                                        let r = s.iy[b] + ny * s.iz[c] - base_row;
+                                        touched[r] = true;
+                                        let wyz = s.wy[b] * s.wz[c];
+                                        let row = r * nx;
+                                        for a in 0..s.n {
+                                            let (i, w) = (s.ix[a] + row, s.wx[a] * wyz);
+                                            let n = &mut buf[i];
+                                            n[0] += w * f[0];
+                                            n[1] += w * f[1];
+                                            n[2] += w * f[2];
+                                        }
+                                    }
+                                }
+                            }
+                        }
                         for (r, dirty) in gr.iter_mut().enumerate() {
-                            if std::mem::take(dirty) {
-                                let row = r * nx..(r + 1) * nx;
+                            let row = r * nx..(r + 1) * nx;
+                            if std::mem::take(&mut touched[r]) {
+                                let src = &mut buf[row.clone()];
+                                let (x, y, z) =
+                                    (&mut gx[row.clone()], &mut gy[row.clone()], &mut gz[row]);
+                                // The even colour writes (clearing the last step's force), the
+                                // odd one adds to what the even one wrote.
+                                for (i, n) in src.iter_mut().enumerate() {
+                                    let [a, b, c] = std::mem::take(n);
+                                    if clear {
+                                        (x[i], y[i], z[i]) = (a, b, c);
+                                    } else {
+                                        x[i] += a;
+                                        y[i] += b;
+                                        z[i] += c;
+                                    }
+                                }
+                                *dirty = true;
+                            } else if clear && std::mem::take(dirty) {
                                 gx[row.clone()].fill(0.0);
                                 gy[row.clone()].fill(0.0);
                                 gz[row].fill(0.0);
                             }
                         }
-                    }
-                    let slab = first_plane / SLAB + 2 * c;
-                    if slab >= slabs {
-                        return;
-                    }
-                    let base_row = (first_plane + span * c) * ny;
-                    for &v in &order[starts[slab]..starts[slab + 1]] {
-                        let v = v as usize;
-                        let s = Stencil::new(kernel, positions[v], size);
-                        let f = forces[v];
-                        for c in 0..s.nz {
-                            for b in 0..s.n {
-                                let r = s.iy[b] + ny * s.iz[c] - base_row;
-                                gr[r] = true;
-                                let wyz = s.wy[b] * s.wz[c];
-                                let row = r * nx;
-                                for a in 0..s.n {
-                                    let (i, w) = (s.ix[a] + row, s.wx[a] * wyz);
-                                    gx[i] += w * f[0];
-                                    gy[i] += w * f[1];
-                                    gz[i] += w * f[2];
-                                }
-                            }
-                        }
-                    }
+                    });
                 });
         };
         run(0, true, fx, fy, fz, &mut self.rows);
