@@ -38,6 +38,18 @@ impl ContactParams {
         }
     }
 
+    /// Adds the force of a pair at separation `d` (r2 = |d|², inside the range) to `a` and
+    /// lowers the closest squared distance `dmin2`.
+    #[inline]
+    fn add_pair(&self, d: [f64; 3], r2: f64, a: &mut [f64; 3], dmin2: &mut f64) {
+        *dmin2 = dmin2.min(r2);
+        let r = r2.sqrt().max(1e-12);
+        let sc = self.force(r) / r;
+        a[0] += sc * d[0];
+        a[1] += sc * d[1];
+        a[2] += sc * d[2];
+    }
+
     /// The potential whose negative gradient is [`ContactParams::force`].
     pub fn energy(&self, d: f64) -> f64 {
         if d >= self.range {
@@ -484,12 +496,7 @@ pub fn cell_forces(
                             ];
                             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                             if r2 < r2c && cj != ci {
-                                dmin2 = dmin2.min(r2);
-                                let r = r2.sqrt().max(1e-12);
-                                let sc = p.force(r) / r;
-                                a[0] += sc * d[0];
-                                a[1] += sc * d[1];
-                                a[2] += sc * d[2];
+                                p.add_pair(d, r2, &mut a, &mut dmin2);
                             }
                         }
                     }
@@ -526,7 +533,6 @@ pub fn cell_forces(
 pub struct PairList {
     list: CellList,
     size: [usize; 3],
-    skin: f64,
     /// The range the list was built for (NaN: never built).
     built_range: f64,
     /// Positions and accumulated strain at the build.
@@ -549,7 +555,6 @@ impl PairList {
         PairList {
             list: CellList::new(size, range + Self::SKIN),
             size,
-            skin: Self::SKIN,
             built_range: f64::NAN,
             x_ref: Vec::new(),
             strain: 0.0,
@@ -596,20 +601,20 @@ impl PairList {
             })
             .reduce(|| 0.0, f64::max);
         // 1e-9: a margin for the round-off of the displacements.
-        range + 2.0 * n2.sqrt() + 1e-9 >= (1.0 - s.abs()) * (range + self.skin)
+        range + 2.0 * n2.sqrt() + 1e-9 >= (1.0 - s.abs()) * (range + Self::SKIN)
     }
 
     /// Lists every pair of vertices of different cells closer than range + skin.
     fn rebuild(&mut self, range: f64, nv: usize, x: &[[f64; 3]]) {
         use rayon::prelude::*;
         if self.built_range != range {
-            self.list = CellList::new(self.size, range + self.skin);
+            self.list = CellList::new(self.size, range + Self::SKIN);
         }
         let l = &mut self.list;
         l.rebuild_with_cells(x, nv);
         let l = &*l;
         let (lx, ly) = (l.grid.len[0], l.grid.len[1]);
-        let cut2 = (range + self.skin).powi(2);
+        let cut2 = (range + Self::SKIN).powi(2);
         // Pairs as (vertex << 32 | partner): sorted, they are the list in canonical order.
         let mut keys: Vec<u64> = (0..l.grid.bins[2])
             .into_par_iter()
@@ -706,12 +711,7 @@ impl PairList {
                         ];
                         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                         if r2 < r2c {
-                            dmin2 = dmin2.min(r2);
-                            let r = r2.sqrt().max(1e-12);
-                            let sc = p.force(r) / r;
-                            a[0] += sc * d[0];
-                            a[1] += sc * d[1];
-                            a[2] += sc * d[2];
+                            p.add_pair(d, r2, &mut a, &mut dmin2);
                             hit = true;
                         }
                     }
