@@ -48,6 +48,61 @@ pub struct StepBenchReport {
     pub by_kernel: Vec<KernelTiming>,
     /// Steps timed.
     pub steps: usize,
+    /// The whole step against the machine's memory bandwidth (the fluid's bytes per update).
+    #[serde(flatten)]
+    pub roofline: Roofline,
+}
+
+/// A timed rate against the memory-bandwidth limit, as `bench lbm` reports it: the in-place
+/// bandwidth of a lattice of the box's size measured in the same process, divided by the bytes
+/// a lattice update must move, is the rate no implementation can beat.
+#[derive(Clone, Debug, Serialize)]
+pub struct Roofline {
+    /// Process CPU time / wall time over the timed steps (the cores the threads really got).
+    pub effective_cores: f64,
+    /// Bytes per lattice update the limit is computed with.
+    pub bytes_per_update: f64,
+    /// In-place read–modify–write bandwidth, all threads, GB/s.
+    pub bandwidth_gbs: f64,
+    /// bandwidth / bytes per update, million updates per second.
+    pub limit_mlups: f64,
+    /// The timed MLUPS / limit_mlups.
+    pub fraction_of_limit: f64,
+}
+
+impl Roofline {
+    /// The roofline of `mlups` on a box of `size` in `precision` with `bytes_per_update`,
+    /// measuring the bandwidth now in the current pool; `cores` as measured by the caller.
+    fn measure(
+        size: [usize; 3],
+        precision: crate::fluid::Precision,
+        bytes_per_update: f64,
+        mlups: f64,
+        cores: f64,
+    ) -> Roofline {
+        let bw = crate::fluid::bench::bandwidth_gbs(size, precision, 5);
+        let limit = bw * 1e3 / bytes_per_update;
+        Roofline {
+            effective_cores: cores,
+            bytes_per_update,
+            bandwidth_gbs: bw,
+            limit_mlups: limit,
+            fraction_of_limit: mlups / limit,
+        }
+    }
+}
+
+/// `f`'s result and the process CPU seconds / wall seconds it took (NaN without /proc).
+fn with_cores<R>(f: impl FnOnce() -> R) -> (R, f64) {
+    let c0 = crate::fluid::bench::process_cpu_seconds();
+    let t0 = Instant::now();
+    let r = f();
+    let wall = t0.elapsed().as_secs_f64();
+    let cores = match (c0, crate::fluid::bench::process_cpu_seconds()) {
+        (Some(a), Some(b)) => (b - a) / wall,
+        _ => f64::NAN,
+    };
+    (r, cores)
 }
 
 /// One kernel's line of `bench step`.
@@ -225,22 +280,7 @@ pub fn step(
     let size = plan
         .box_size
         .ok_or("`bench step` needs a scene with a fluid")?;
-    let suspension = plan.cells.as_ref().is_some_and(|c| {
-        c.wall_layer || !matches!(c.population, crate::preset::Population::Count(1))
-    });
-    let lattice = match (&plan.cells, suspension) {
-        (Some(c), true) => lattice_cells(c, size, plan.seed, plan.contact_range),
-        _ => None,
-    };
-    let placement = match (suspension, lattice.is_some()) {
-        (false, _) => "one cell at the centre, as in a run".to_string(),
-        (true, true) => "suspension on a lattice for timing (flat cells in hexagonal layers, shuffled order); a run packs them instead, which takes minutes".to_string(),
-        (true, false) => "suspension packed as in a run (it does not fit the timing lattice)".to_string(),
-    };
-    let mut world = match lattice {
-        Some(c) => World::with_cells(&plan, Some(c)),
-        None => World::new(&plan).map_err(|e| e.to_string())?,
-    };
+    let (mut world, placement) = timing_world(&plan, size)?;
     let cells = world.cells.as_ref().map(|c| c.n_cells).unwrap_or(0);
     let vertices = world.cells.as_ref().map(|c| c.x.len()).unwrap_or(0);
     let mut fluid_plan = plan.clone();
@@ -249,12 +289,13 @@ pub fn step(
     let mut wf = World::with_cells(&fluid_plan, None);
     let all = pool(threads);
     let (msf_a, ..) = all.install(|| time_world(&mut wf, steps));
-    let mut kernels = Vec::new();
-    for k in [2u8, 3, 4] {
-        world.kernel = Kernel::from_points(k);
-        let (ms, stages, rebuilds) = all.install(|| time_world(&mut world, steps));
-        kernels.push((k, ms, stages, rebuilds, pair_stats(&world).1));
-    }
+    let (kernels, cores) = with_cores(|| {
+        [2u8, 3, 4].map(|k| {
+            world.kernel = Kernel::from_points(k);
+            let (ms, stages, rebuilds) = all.install(|| time_world(&mut world, steps));
+            (k, ms, stages, rebuilds, pair_stats(&world).1)
+        })
+    });
     world.kernel = Kernel::from_points(plan.kernel);
     let (ms1, ..) = pool(1).install(|| time_world(&mut world, steps.div_ceil(2).max(1)));
     let (msf_b, ..) = all.install(|| time_world(&mut wf, steps));
@@ -276,6 +317,10 @@ pub fn step(
         .find(|t| t.kernel == format!("phi{}", plan.kernel))
         .expect("the preset's kernel is one of the three")
         .clone();
+    let mlups = nodes / (main.ms_per_step * 1e3);
+    let bytes = crate::fluid::Fluid::bytes_per_update_of(plan.fluid.precision);
+    let roofline =
+        all.install(|| Roofline::measure(size, plan.fluid.precision, bytes, mlups, cores));
     Ok(StepBenchReport {
         preset: plan.name.clone(),
         size,
@@ -284,7 +329,8 @@ pub fn step(
         placement,
         kernel: main.kernel,
         threads,
-        mlups: nodes / (main.ms_per_step * 1e3),
+        roofline,
+        mlups,
         mlups_1t: nodes / (ms1 * 1e3),
         ms_per_step: main.ms_per_step,
         stages: main.stages,
@@ -293,6 +339,181 @@ pub fn step(
         ratio_to_fluid_only: main.ratio_to_fluid_only,
         by_kernel,
         steps,
+    })
+}
+
+/// The world `bench step` and `bench ibm` time: a suspension on the timing lattice (packing the
+/// paper's boxes takes minutes), anything else as a run builds it; with a line saying which.
+fn timing_world(plan: &Plan, size: [usize; 3]) -> Result<(World, String), String> {
+    let suspension = plan.cells.as_ref().is_some_and(|c| {
+        c.wall_layer || !matches!(c.population, crate::preset::Population::Count(1))
+    });
+    let lattice = match (&plan.cells, suspension) {
+        (Some(c), true) => lattice_cells(c, size, plan.seed, plan.contact_range),
+        _ => None,
+    };
+    let placement = match (suspension, lattice.is_some()) {
+        (false, _) => "one cell at the centre, as in a run".to_string(),
+        (true, true) => "suspension on a lattice for timing (flat cells in hexagonal layers, shuffled order); a run packs them instead, which takes minutes".to_string(),
+        (true, false) => "suspension packed as in a run (it does not fit the timing lattice)".to_string(),
+    };
+    let world = match lattice {
+        Some(c) => World::with_cells(plan, Some(c)),
+        None => World::new(plan).map_err(|e| e.to_string())?,
+    };
+    Ok((world, placement))
+}
+
+/// The report of `bench ibm`.
+#[derive(Clone, Debug, Serialize)]
+pub struct IbmBenchReport {
+    /// Preset whose cells are timed.
+    pub preset: String,
+    /// Box.
+    pub size: [usize; 3],
+    /// Vertices in all.
+    pub vertices: usize,
+    /// How the cells were placed for the timing.
+    pub placement: String,
+    /// The preset's kernel: the one the top-level figures are for.
+    pub kernel: String,
+    /// Threads of the timed run.
+    pub threads: usize,
+    /// Lattice nodes per second (millions) through spreading + interpolation, all threads.
+    pub mlups: f64,
+    /// The same with one thread.
+    pub mlups_1t: f64,
+    /// Spreading + interpolation, ms per step, all threads, preset's kernel.
+    pub ms_per_step: f64,
+    /// Each kernel, all threads.
+    pub by_kernel: Vec<IbmTiming>,
+    /// Repetitions timed.
+    pub steps: usize,
+    /// Against the bandwidth limit: per node, spreading writes the force (3 values) and the
+    /// velocity reads the 19 populations and the force.
+    #[serde(flatten)]
+    pub roofline: Roofline,
+}
+
+/// One kernel's line of `bench ibm`.
+#[derive(Clone, Debug, Serialize)]
+pub struct IbmTiming {
+    /// phi2, phi3 or phi4.
+    pub kernel: String,
+    /// Binning the vertices into slabs and spreading their forces, ms.
+    pub spread_ms: f64,
+    /// Interpolation with the lattice velocity computed on the way, ms.
+    pub interpolate_ms: f64,
+    /// Of which the lattice velocity (interpolation minus the same with a free velocity), ms.
+    pub velocity_ms: f64,
+    /// Vertices spread and interpolated per second (millions), all threads.
+    pub mvertices_per_s: f64,
+}
+
+/// Times the immersed-boundary stages alone on a preset's cells: spreading, interpolation, and
+/// the lattice velocity inside interpolation, for φ2, φ3 and φ4 with all threads, and the
+/// preset's kernel with one thread. The forces are those of the first two steps.
+pub fn ibm(
+    preset: &str,
+    overrides: &[Override],
+    steps: usize,
+    threads: usize,
+) -> Result<IbmBenchReport, String> {
+    let plan = Plan::load(preset, overrides).map_err(|e| e.to_string())?;
+    let size = plan
+        .box_size
+        .ok_or("`bench ibm` needs a scene with a fluid")?;
+    if plan.cells.is_none() {
+        return Err(format!(
+            "`bench ibm` needs cells; preset {} has none",
+            plan.name
+        ));
+    }
+    let (mut world, placement) = timing_world(&plan, size)?;
+    let all = pool(threads);
+    all.install(|| {
+        for _ in 0..2 {
+            world.step();
+        }
+    });
+    let World {
+        fluid,
+        cells,
+        coupler,
+        ..
+    } = &mut world;
+    let (fluid, c) = (
+        fluid.as_mut().expect("a scene with cells has a fluid"),
+        cells.as_mut().expect("checked above"),
+    );
+    let vertices = c.x.len();
+    let ny = size[1];
+    let mut time = |kernel: Kernel| {
+        let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        let t = Instant::now();
+        for _ in 0..steps {
+            let ff = fluid
+                .force_field_mut()
+                .expect("a scene with cells has a force field");
+            coupler.spread(kernel, size, &c.x, &c.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
+        }
+        let spread = ms(t);
+        let f: &crate::fluid::Fluid = fluid;
+        let row =
+            |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| f.velocity_row(r % ny, r / ny, m, u);
+        let t = Instant::now();
+        for _ in 0..steps {
+            coupler.interpolate(kernel, size, &c.x, row, &mut c.u);
+        }
+        let interp = ms(t);
+        // The same gather from a velocity that costs nothing to compute.
+        let free = |r: usize, _: &mut [[f64; 4]], u: &mut [[f64; 3]]| u.fill([1e-3 * r as f64; 3]);
+        let t = Instant::now();
+        for _ in 0..steps {
+            coupler.interpolate(kernel, size, &c.x, free, &mut c.u);
+        }
+        let gather = ms(t);
+        (spread, interp, (interp - gather).max(0.0))
+    };
+    let (by_kernel, cores) = with_cores(|| {
+        [2u8, 3, 4].map(|k| {
+            let (spread, interp, velocity) = all.install(|| time(Kernel::from_points(k)));
+            IbmTiming {
+                kernel: format!("phi{k}"),
+                spread_ms: spread,
+                interpolate_ms: interp,
+                velocity_ms: velocity,
+                mvertices_per_s: vertices as f64 / ((spread + interp) * 1e3),
+            }
+        })
+    });
+    let (s1, i1, _) = pool(1).install(|| time(Kernel::from_points(plan.kernel)));
+    let main = by_kernel
+        .iter()
+        .find(|t| t.kernel == format!("phi{}", plan.kernel))
+        .expect("the preset's kernel is one of the three");
+    let ms = main.spread_ms + main.interpolate_ms;
+    let nodes = plan.nodes() as f64;
+    let mlups = nodes / (ms * 1e3);
+    // Per node: the spreading writes 3 force values; the velocity reads 19 populations and the
+    // 3 force values (populations in the fluid's precision, force in f64).
+    let population = crate::fluid::Fluid::bytes_per_update_of(plan.fluid.precision) / 38.0;
+    let bytes = 19.0 * population + 6.0 * 8.0;
+    let roofline =
+        all.install(|| Roofline::measure(size, plan.fluid.precision, bytes, mlups, cores));
+    Ok(IbmBenchReport {
+        preset: plan.name.clone(),
+        size,
+        vertices,
+        placement,
+        kernel: main.kernel.clone(),
+        threads,
+        mlups,
+        mlups_1t: nodes / ((s1 + i1) * 1e3),
+        ms_per_step: ms,
+        by_kernel: by_kernel.to_vec(),
+        steps,
+        roofline,
     })
 }
 

@@ -91,7 +91,7 @@ enum Cmd {
         /// Box size NXxNYxNZ
         #[arg(long, default_value = "100x100x160")]
         size: String,
-        /// Preset for `step`
+        /// Preset for `step` and `ibm` (default: the built-in default preset for `step`, paper-ht45-s for `ibm`)
         #[arg(long)]
         preset: Option<String>,
         #[command(flatten)]
@@ -126,9 +126,13 @@ enum Cmd {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchWhat {
+    /// The fluid step alone against the memory bandwidth.
     Lbm,
+    /// Membrane forces of the paper's heaviest load beside a fluid step.
     Membrane,
+    /// Spreading and interpolation alone, by kernel.
     Ibm,
+    /// A preset's whole step by stage, against the fluid-only step.
     Step,
 }
 
@@ -290,7 +294,10 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         let src = rheoscope::preset::Source {
                             origin: "bench".into(),
                             name: "bench".into(),
-                            text: format!("[scene]\nname = \"bench\"\n[box]\nsize = [{}, {}, {}]\n", size[0], size[1], size[2]),
+                            text: format!(
+                                "[scene]\nname = \"bench\"\n[box]\nsize = [{}, {}, {}]\n",
+                                size[0], size[1], size[2]
+                            ),
                         };
                         params = Plan::from_source(&src, &overrides(&common)?)?.fluid;
                     }
@@ -298,10 +305,30 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     if json {
                         println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
                     } else {
-                        println!("D3Q19 {} {} on {}x{}x{}", r.collision, r.precision, size[0], size[1], size[2]);
-                        println!("  {:>10} {:>10} {:>12} {:>12} {:>10}", "threads", "MLUPS", "bandwidth", "limit", "fraction");
-                        println!("  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%", 1, r.mlups_1t, r.bandwidth_gbs_1t, r.limit_mlups_1t, 100.0 * r.fraction_of_limit_1t);
-                        println!("  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%", r.threads, r.mlups, r.bandwidth_gbs, r.limit_mlups, 100.0 * r.fraction_of_limit);
+                        println!(
+                            "D3Q19 {} {} on {}x{}x{}",
+                            r.collision, r.precision, size[0], size[1], size[2]
+                        );
+                        println!(
+                            "  {:>10} {:>10} {:>12} {:>12} {:>10}",
+                            "threads", "MLUPS", "bandwidth", "limit", "fraction"
+                        );
+                        println!(
+                            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
+                            1,
+                            r.mlups_1t,
+                            r.bandwidth_gbs_1t,
+                            r.limit_mlups_1t,
+                            100.0 * r.fraction_of_limit_1t
+                        );
+                        println!(
+                            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
+                            r.threads,
+                            r.mlups,
+                            r.bandwidth_gbs,
+                            r.limit_mlups,
+                            100.0 * r.fraction_of_limit
+                        );
                         println!("  {} bytes per lattice update; effective cores {:.2}; median of {} repetitions of {} steps", r.bytes_per_update, r.effective_cores, r.reps, r.steps_per_rep);
                     }
                     Ok(())
@@ -313,25 +340,47 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     } else {
                         let m = &r.membrane;
                         println!("membrane forces of {} cells x {} vertices (Skalak + bending + area + volume)", m.cells, m.vertices_per_cell);
-                        println!("  1 thread : {:8.2} ms per evaluation, {:.3e} vertex forces/s", m.ms_per_eval_1t, m.vertex_forces_per_s_1t);
-                        println!("  {} threads: {:8.2} ms per evaluation, {:.3e} vertex forces/s", m.threads, m.ms_per_eval, m.vertex_forces_per_s);
+                        println!(
+                            "  1 thread : {:8.2} ms per evaluation, {:.3e} vertex forces/s",
+                            m.ms_per_eval_1t, m.vertex_forces_per_s_1t
+                        );
+                        println!(
+                            "  {} threads: {:8.2} ms per evaluation, {:.3e} vertex forces/s",
+                            m.threads, m.ms_per_eval, m.vertex_forces_per_s
+                        );
                         let t = &m.terms_us_per_cell;
                         println!("  us per cell, 1 thread: batch {:.2}; one cell alone {:.2} = Skalak {:.2}, bending {:.2}, area+volume {:.2} each alone", m.us_per_cell_1t, t.all, t.skalak, t.bending, t.area_volume);
-                        println!("  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS)", r.fluid_ms_per_step, r.fluid_mlups);
+                        println!(
+                            "  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS)",
+                            r.fluid_ms_per_step, r.fluid_mlups
+                        );
                         println!("  membrane / fluid = {:.2} (goal <= 1)", r.ratio);
                     }
                     Ok(())
                 }
                 BenchWhat::Step => {
                     let preset = preset.unwrap_or_else(|| DEFAULT_PRESET.into());
-                    let r = rheoscope::bench::step(&preset, &overrides(&common)?, steps.max(1), threads)
-                        .map_err(AppError::BadInput)?;
+                    let r = rheoscope::bench::step(
+                        &preset,
+                        &overrides(&common)?,
+                        steps.max(1),
+                        threads,
+                    )
+                    .map_err(AppError::BadInput)?;
                     if json {
                         println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
                     } else {
-                        println!("{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure", r.preset, r.size, r.cells, r.vertices, r.threads, r.steps);
+                        println!(
+                            "{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure",
+                            r.preset, r.size, r.cells, r.vertices, r.threads, r.steps
+                        );
                         println!("  cells: {}", r.placement);
-                        println!("  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})", r.fluid_only_ms_per_step, r.fluid_only_ms_per_step_runs[0], r.fluid_only_ms_per_step_runs[1]);
+                        println!(
+                            "  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})",
+                            r.fluid_only_ms_per_step,
+                            r.fluid_only_ms_per_step_runs[0],
+                            r.fluid_only_ms_per_step_runs[1]
+                        );
                         println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "contact", "spread", "fluid", "interp", "advect");
                         for k in &r.by_kernel {
                             let s = &k.stages;
@@ -341,11 +390,43 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                             let rebuilds: u64 = r.by_kernel.iter().map(|k| k.pair_rebuilds).sum();
                             println!("  contact: pair list rebuilt {rebuilds} times in {} steps, {} pairs listed", 3 * r.steps, k.pairs);
                         }
-                        println!("  {}: {:.1} MLUPS, {:.1} with 1 thread", r.kernel, r.mlups, r.mlups_1t);
+                        let f = &r.roofline;
+                        println!("  {}: {:.1} MLUPS, {:.1} with 1 thread; the fluid's limit {:.1} MLUPS ({:.0} B per update at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
                     }
                     Ok(())
                 }
-                BenchWhat::Ibm => Err(AppError::BadInput("`bench ibm` is not there yet: `bench step --preset P` splits a step by stage, the immersed-boundary stages included".into())),
+                BenchWhat::Ibm => {
+                    let preset = preset.unwrap_or_else(|| "paper-ht45-s".into());
+                    let r =
+                        rheoscope::bench::ibm(&preset, &overrides(&common)?, steps.max(1), threads)
+                            .map_err(AppError::BadInput)?;
+                    if json {
+                        println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
+                    } else {
+                        println!(
+                            "{}: box {:?}, {} vertices, {} threads, {} repetitions per figure",
+                            r.preset, r.size, r.vertices, r.threads, r.steps
+                        );
+                        println!("  cells: {}", r.placement);
+                        println!(
+                            "  {:>6} {:>10} {:>12} {:>14} {:>16}",
+                            "kernel", "spread ms", "interp ms", "of it u(x) ms", "Mvertices/s"
+                        );
+                        for k in &r.by_kernel {
+                            println!(
+                                "  {:>6} {:>10.2} {:>12.2} {:>14.2} {:>16.1}",
+                                k.kernel,
+                                k.spread_ms,
+                                k.interpolate_ms,
+                                k.velocity_ms,
+                                k.mvertices_per_s
+                            );
+                        }
+                        let f = &r.roofline;
+                        println!("  {}: {:.1} MLUPS through spreading + interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
+                    }
+                    Ok(())
+                }
             }
         }
         Some(Cmd::Study {

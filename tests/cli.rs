@@ -207,3 +207,60 @@ fn check_estimates_time_and_memory() {
         .sum();
     assert!((total - sum).abs() < 1e-6 * total, "{total} vs {sum}");
 }
+
+/// `bench ibm` and `bench step` print the JSON keys INTERFACE.md asks of every `bench`, with
+/// values that are measurements (positive, the fraction the ratio of the two figures it names);
+/// `bench ibm` on a scene without cells is refused as bad input.
+#[test]
+fn bench_ibm_and_step_report_the_interface_keys() {
+    for what in ["ibm", "step"] {
+        let out = rheoscope()
+            .args([
+                "bench",
+                what,
+                "--preset",
+                "suspension",
+                "--steps",
+                "2",
+                "--json",
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "bench {what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in [
+            "mlups",
+            "mlups_1t",
+            "effective_cores",
+            "bytes_per_update",
+            "bandwidth_gbs",
+            "limit_mlups",
+            "fraction_of_limit",
+            "ms_per_step",
+        ] {
+            let v = j[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("bench {what}: no number `{key}`"));
+            assert!(v > 0.0 && v.is_finite(), "bench {what}: {key} = {v}");
+        }
+        assert_eq!(j["threads"].as_u64().map(|t| t > 0), Some(true));
+        let f = j["mlups"].as_f64().unwrap() / j["limit_mlups"].as_f64().unwrap();
+        assert!((j["fraction_of_limit"].as_f64().unwrap() - f).abs() < 1e-12 * f);
+        assert_eq!(
+            j["by_kernel"].as_array().map(|k| k.len()),
+            Some(3),
+            "bench {what}"
+        );
+    }
+    let out = rheoscope()
+        .args(["bench", "ibm", "--preset", "couette"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`bench ibm` needs cells"));
+}

@@ -78,36 +78,49 @@ impl Kernel {
     }
 }
 
-/// The nodes and weights of one vertex's kernel: up to 4 per direction.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Stencil {
+/// The nodes and weights of one vertex's kernel, N (the support: 2, 3 or 4) per direction,
+/// fixed at compile time so that every loop over the stencil unrolls.
+///
+/// Next to a wall the nodes beyond it get weight 0 and the index of the nearest plane inside,
+/// so every stencil has N³ nodes and the loops need no bounds: a zero weight adds nothing.
+#[derive(Clone, Copy, Debug)]
+pub struct Stencil<const N: usize> {
     /// Wrapped x indices.
-    pub ix: [usize; 4],
+    pub ix: [usize; N],
     /// Wrapped y indices.
-    pub iy: [usize; 4],
-    /// z indices (inside the fluid).
-    pub iz: [usize; 4],
+    pub iy: [usize; N],
+    /// z indices, clamped into the fluid.
+    pub iz: [usize; N],
     /// Weights per direction.
-    pub wx: [f64; 4],
+    pub wx: [f64; N],
     /// Weights per direction.
-    pub wy: [f64; 4],
-    /// Weights per direction (renormalised at the walls).
-    pub wz: [f64; 4],
-    /// Nodes used in x and y.
-    pub n: usize,
-    /// Nodes used in z (fewer next to a wall).
-    pub nz: usize,
+    pub wy: [f64; N],
+    /// Weights per direction (renormalised at the walls, 0 beyond them).
+    pub wz: [f64; N],
 }
 
-impl Stencil {
+/// The kernel of support N.
+const fn kernel_of(n: usize) -> Kernel {
+    match n {
+        2 => Kernel::Phi2,
+        3 => Kernel::Phi3,
+        _ => Kernel::Phi4,
+    }
+}
+
+impl<const N: usize> Stencil<N> {
     /// The stencil of a vertex at `pos` in a box of `size`. Inlined, so that the stencil lives
     /// in registers inside the spreading and interpolation loops.
     #[inline(always)]
-    pub fn new(kernel: Kernel, pos: [f64; 3], size: [usize; 3]) -> Stencil {
-        let n = kernel.support();
+    pub fn new(pos: [f64; 3], size: [usize; 3]) -> Self {
+        let kernel = const { kernel_of(N) };
         let mut s = Stencil {
-            n,
-            ..Default::default()
+            ix: [0; N],
+            iy: [0; N],
+            iz: [0; N],
+            wx: [0.0; N],
+            wy: [0.0; N],
+            wz: [0.0; N],
         };
         for (d, (idx, w)) in [
             (0usize, (&mut s.ix, &mut s.wx)),
@@ -122,7 +135,7 @@ impl Stencil {
             } else {
                 i0.rem_euclid(m)
             } as usize;
-            for m in 0..n {
+            for m in 0..N {
                 w[m] = kernel.phi(pos[d] - ((i0 + m as i64) as f64 + 0.5));
                 idx[m] = i;
                 i += 1;
@@ -131,20 +144,18 @@ impl Stencil {
                 }
             }
         }
-        let k0 = kernel.first(pos[2]);
+        let (k0, top) = (kernel.first(pos[2]), size[2] as i64 - 1);
         let mut sum = 0.0;
-        for m in 0..n {
+        for m in 0..N {
             let k = k0 + m as i64;
-            if k >= 0 && k < size[2] as i64 {
-                let w = kernel.phi(pos[2] - (k as f64 + 0.5));
-                s.iz[s.nz] = k as usize;
-                s.wz[s.nz] = w;
-                s.nz += 1;
-                sum += w;
+            if (0..=top).contains(&k) {
+                s.wz[m] = kernel.phi(pos[2] - (k as f64 + 0.5));
+                sum += s.wz[m];
             }
+            s.iz[m] = k.clamp(0, top) as usize;
         }
         if sum > 0.0 {
-            for m in 0..s.nz {
+            for m in 0..N {
                 s.wz[m] /= sum;
             }
         }
@@ -155,14 +166,26 @@ impl Stencil {
     #[inline]
     pub fn for_each(&self, size: [usize; 3], mut f: impl FnMut(usize, f64)) {
         let (nx, ny) = (size[0], size[1]);
-        for c in 0..self.nz {
-            for b in 0..self.n {
+        for c in 0..N {
+            for b in 0..N {
                 let wyz = self.wy[b] * self.wz[c];
                 let row = nx * (self.iy[b] + ny * self.iz[c]);
-                for a in 0..self.n {
+                for a in 0..N {
                     f(self.ix[a] + row, self.wx[a] * wyz);
                 }
             }
+        }
+    }
+}
+
+impl Kernel {
+    /// Visits every node of the stencil of a vertex at `pos` (see [`Stencil`]) with its linear
+    /// index and weight: the kernel chosen at run time.
+    pub fn for_each_node(&self, pos: [f64; 3], size: [usize; 3], f: impl FnMut(usize, f64)) {
+        match self {
+            Kernel::Phi2 => Stencil::<2>::new(pos, size).for_each(size, f),
+            Kernel::Phi3 => Stencil::<3>::new(pos, size).for_each(size, f),
+            Kernel::Phi4 => Stencil::<4>::new(pos, size).for_each(size, f),
         }
     }
 }
@@ -234,6 +257,24 @@ impl Coupler {
         fy: &mut [f64],
         fz: &mut [f64],
     ) {
+        match kernel {
+            Kernel::Phi2 => self.spread_n::<2>(size, positions, forces, fx, fy, fz),
+            Kernel::Phi3 => self.spread_n::<3>(size, positions, forces, fx, fy, fz),
+            Kernel::Phi4 => self.spread_n::<4>(size, positions, forces, fx, fy, fz),
+        }
+    }
+
+    /// [`Coupler::spread`] with the kernel of support N.
+    fn spread_n<const N: usize>(
+        &mut self,
+        size: [usize; 3],
+        positions: &[[f64; 3]],
+        forces: &[[f64; 3]],
+        fx: &mut [f64],
+        fy: &mut [f64],
+        fz: &mut [f64],
+    ) {
+        let kernel = const { kernel_of(N) };
         use rayon::prelude::*;
         let [nx, ny, nz] = size;
         let (layer, n) = (nx * ny, nx * ny * nz);
@@ -276,15 +317,15 @@ impl Coupler {
                         if slab < slabs {
                             for &v in &order[starts[slab]..starts[slab + 1]] {
                                 let v = v as usize;
-                                let s = Stencil::new(kernel, positions[v], size);
+                                let s = Stencil::<N>::new(positions[v], size);
                                 let f = forces[v];
-                                for c in 0..s.nz {
-                                    for b in 0..s.n {
+                                for c in 0..N {
+                                    for b in 0..N {
                                         let r = s.iy[b] + ny * s.iz[c] - base_row;
                                         touched[r] = true;
                                         let wyz = s.wy[b] * s.wz[c];
                                         let row = r * nx;
-                                        for a in 0..s.n {
+                                        for a in 0..N {
                                             let (i, w) = (s.ix[a] + row, s.wx[a] * wyz);
                                             let n = &mut buf[i];
                                             n[0] += w * f[0];
@@ -381,6 +422,21 @@ impl Coupler {
         velocity_row: impl Fn(usize, &mut [[f64; 4]], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
+        match kernel {
+            Kernel::Phi2 => self.interpolate_n::<2>(size, positions, velocity_row, out),
+            Kernel::Phi3 => self.interpolate_n::<3>(size, positions, velocity_row, out),
+            Kernel::Phi4 => self.interpolate_n::<4>(size, positions, velocity_row, out),
+        }
+    }
+
+    /// [`Coupler::interpolate`] with the kernel of support N.
+    fn interpolate_n<const N: usize>(
+        &mut self,
+        size: [usize; 3],
+        positions: &[[f64; 3]],
+        velocity_row: impl Fn(usize, &mut [[f64; 4]], &mut [[f64; 3]]) + Sync,
+        out: &mut [[f64; 3]],
+    ) {
         use rayon::prelude::*;
         let [nx, ny, nz] = size;
         let layer = nx * ny;
@@ -431,13 +487,13 @@ impl Coupler {
                         }
                         let base = starts[s] - starts[s0];
                         for (k, &v) in order[starts[s]..starts[s + 1]].iter().enumerate() {
-                            let st = Stencil::new(kernel, positions[v as usize], size);
+                            let st = Stencil::<N>::new(positions[v as usize], size);
                             let mut acc = [0.0; 3];
-                            for c in 0..st.nz {
-                                for b in 0..st.n {
+                            for c in 0..N {
+                                for b in 0..N {
                                     let wyz = st.wy[b] * st.wz[c];
                                     let row = (st.iz[c] % RING) * layer + st.iy[b] * nx;
-                                    for a in 0..st.n {
+                                    for a in 0..N {
                                         let (u, w) = (&ring[st.ix[a] + row], st.wx[a] * wyz);
                                         acc[0] += w * u[0];
                                         acc[1] += w * u[1];
@@ -473,11 +529,13 @@ mod tests {
         for k in KERNELS {
             for t in 0..50 {
                 let x = 10.0 + t as f64 / 50.0;
-                let s = Stencil::new(k, [x, x, x], [32, 32, 32]);
+                // The x weights: the nodes of one x-row of the stencil (y and z weights summed).
+                let mut wx = [0.0; 32];
+                k.for_each_node([x, x, x], [32, 32, 32], |i, w| wx[i % 32] += w);
                 let (mut m0, mut m1) = (0.0, 0.0);
-                for a in 0..s.n {
-                    m0 += s.wx[a];
-                    m1 += s.wx[a] * (s.ix[a] as f64 + 0.5 - x);
+                for (i, w) in wx.iter().enumerate() {
+                    m0 += w;
+                    m1 += w * (i as f64 + 0.5 - x);
                 }
                 assert!((m0 - 1.0).abs() < 1e-14, "{k:?} x={x} sum {m0}");
                 assert!(m1.abs() < 1e-14, "{k:?} x={x} first moment {m1}");
@@ -557,7 +615,7 @@ mod tests {
         for k in KERNELS {
             let mut want = vec![vec![0.0; n]; 3];
             for (p, g) in p2.iter().zip(&f) {
-                Stencil::new(k, *p, size).for_each(size, |i, w| {
+                k.for_each_node(*p, size, |i, w| {
                     for d in 0..3 {
                         want[d][i] += w * g[d];
                     }

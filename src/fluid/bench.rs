@@ -63,7 +63,7 @@ fn median(v: &[f64]) -> f64 {
 
 /// Process CPU time (user + system) in seconds from `/proc/self/stat`, assuming the usual
 /// 100 clock ticks per second; `None` where /proc is unavailable.
-fn process_cpu_seconds() -> Option<f64> {
+pub fn process_cpu_seconds() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/stat").ok()?;
     // Fields after the command name (which is in parentheses and may contain spaces).
     let rest = &s[s.rfind(')')? + 2..];
@@ -151,6 +151,23 @@ fn time_block(
         _ => f64::NAN,
     };
     (m, b, cores)
+}
+
+/// The in-place read–modify–write bandwidth of a lattice of `size` in `precision`, GB/s, in
+/// the current pool: the median of `reps` sweeps after two warm-up sweeps (the roofline the
+/// whole-step benchmarks compare against).
+pub fn bandwidth_gbs(size: [usize; 3], precision: Precision, reps: usize) -> f64 {
+    let mut probe = Probe::new(size, precision);
+    probe.sweep();
+    probe.sweep();
+    let samples: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            probe.sweep();
+            probe.bytes_per_sweep(size) / t.elapsed().as_secs_f64() / 1e9
+        })
+        .collect();
+    median(&samples)
 }
 
 /// Benchmark the fluid step on a `size` box with `params` (walls moving at U = 0.05, Couette

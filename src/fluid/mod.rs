@@ -442,14 +442,29 @@ impl Fluid {
     pub fn velocity_row(&self, j: usize, k: usize, scratch: &mut [[f64; 4]], u: &mut [[f64; 3]]) {
         let s = self.swapped();
         with_lat!(&self.store, lat => lat.row_moments(j, k, s, scratch));
-        let at = self.size[0] * (j + self.size[1] * k);
-        for (i, (m, u)) in scratch.iter().zip(u.iter_mut()).enumerate() {
-            let ff = self.force_at(at + i);
-            *u = [
-                (m[1] + 0.5 * ff[0]) / m[0],
-                (m[2] + 0.5 * ff[1]) / m[0],
-                (m[3] + 0.5 * ff[2]) / m[0],
-            ];
+        let (nx, b) = (self.size[0], self.params.body_force);
+        let at = nx * (j + self.size[1] * k);
+        let u_of = |m: &[f64; 4], f: [f64; 3]| {
+            [
+                (m[1] + 0.5 * f[0]) / m[0],
+                (m[2] + 0.5 * f[1]) / m[0],
+                (m[3] + 0.5 * f[2]) / m[0],
+            ]
+        };
+        // The arithmetic of `force_at` and `moments`, with the field's row sliced once.
+        match &self.force {
+            Some(f) => {
+                let r = at..at + nx;
+                let xyz = f.fx[r.clone()].iter().zip(&f.fy[r.clone()]).zip(&f.fz[r]);
+                for ((m, u), ((x, y), z)) in scratch.iter().zip(u.iter_mut()).zip(xyz) {
+                    *u = u_of(m, [b[0] + x, b[1] + y, b[2] + z]);
+                }
+            }
+            None => {
+                for (m, u) in scratch.iter().zip(u.iter_mut()) {
+                    *u = u_of(m, b);
+                }
+            }
         }
     }
 
@@ -591,7 +606,12 @@ impl Fluid {
 
     /// Bytes moved per node update by the kernel: 2 × 19 × the storage size (in-place).
     pub fn bytes_per_update(&self) -> f64 {
-        match self.params.precision {
+        Self::bytes_per_update_of(self.params.precision)
+    }
+
+    /// Bytes an in-place update moves in `precision`: 19 populations read and written.
+    pub fn bytes_per_update_of(precision: Precision) -> f64 {
+        match precision {
             Precision::F64 => 304.0,
             Precision::F32 => 152.0,
         }
