@@ -92,19 +92,6 @@ impl Roofline {
     }
 }
 
-/// `f`'s result and the process CPU seconds / wall seconds it took (NaN without /proc).
-fn with_cores<R>(f: impl FnOnce() -> R) -> (R, f64) {
-    let c0 = crate::fluid::bench::process_cpu_seconds();
-    let t0 = Instant::now();
-    let r = f();
-    let wall = t0.elapsed().as_secs_f64();
-    let cores = match (c0, crate::fluid::bench::process_cpu_seconds()) {
-        (Some(a), Some(b)) => (b - a) / wall,
-        _ => f64::NAN,
-    };
-    (r, cores)
-}
-
 /// One kernel's line of `bench step`.
 #[derive(Clone, Debug, Serialize)]
 pub struct KernelTiming {
@@ -289,7 +276,7 @@ pub fn step(
     let mut wf = World::with_cells(&fluid_plan, None);
     let all = pool(threads);
     let (msf_a, ..) = all.install(|| time_world(&mut wf, steps));
-    let (kernels, cores) = with_cores(|| {
+    let (kernels, cores) = crate::fluid::bench::with_cores(|| {
         [2u8, 3, 4].map(|k| {
             world.kernel = Kernel::from_points(k);
             let (ms, stages, rebuilds) = all.install(|| time_world(&mut world, steps));
@@ -475,7 +462,7 @@ pub fn ibm(
         let gather = ms(t);
         (spread, interp, (interp - gather).max(0.0))
     };
-    let (by_kernel, cores) = with_cores(|| {
+    let (by_kernel, cores) = crate::fluid::bench::with_cores(|| {
         [2u8, 3, 4].map(|k| {
             let (spread, interp, velocity) = all.install(|| time(Kernel::from_points(k)));
             IbmTiming {

@@ -20,8 +20,8 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// From the preset's 2, 3 or 4.
-    pub fn from_points(n: u8) -> Kernel {
+    /// From the preset's 2, 3 or 4 (also the support N of a [`Stencil`]).
+    pub const fn from_points(n: u8) -> Kernel {
         match n {
             3 => Kernel::Phi3,
             4 => Kernel::Phi4,
@@ -99,21 +99,12 @@ pub struct Stencil<const N: usize> {
     pub wz: [f64; N],
 }
 
-/// The kernel of support N.
-const fn kernel_of(n: usize) -> Kernel {
-    match n {
-        2 => Kernel::Phi2,
-        3 => Kernel::Phi3,
-        _ => Kernel::Phi4,
-    }
-}
-
 impl<const N: usize> Stencil<N> {
     /// The stencil of a vertex at `pos` in a box of `size`. Inlined, so that the stencil lives
     /// in registers inside the spreading and interpolation loops.
     #[inline(always)]
     pub fn new(pos: [f64; 3], size: [usize; 3]) -> Self {
-        let kernel = const { kernel_of(N) };
+        let kernel = const { Kernel::from_points(N as u8) };
         let mut s = Stencil {
             ix: [0; N],
             iy: [0; N],
@@ -174,18 +165,6 @@ impl<const N: usize> Stencil<N> {
                     f(self.ix[a] + row, self.wx[a] * wyz);
                 }
             }
-        }
-    }
-}
-
-impl Kernel {
-    /// Visits every node of the stencil of a vertex at `pos` (see [`Stencil`]) with its linear
-    /// index and weight: the kernel chosen at run time.
-    pub fn for_each_node(&self, pos: [f64; 3], size: [usize; 3], f: impl FnMut(usize, f64)) {
-        match self {
-            Kernel::Phi2 => Stencil::<2>::new(pos, size).for_each(size, f),
-            Kernel::Phi3 => Stencil::<3>::new(pos, size).for_each(size, f),
-            Kernel::Phi4 => Stencil::<4>::new(pos, size).for_each(size, f),
         }
     }
 }
@@ -274,7 +253,7 @@ impl Coupler {
         fy: &mut [f64],
         fz: &mut [f64],
     ) {
-        let kernel = const { kernel_of(N) };
+        let kernel = const { Kernel::from_points(N as u8) };
         use rayon::prelude::*;
         let [nx, ny, nz] = size;
         let (layer, n) = (nx * ny, nx * ny * nz);
@@ -522,6 +501,16 @@ mod tests {
 
     const KERNELS: [Kernel; 3] = [Kernel::Phi2, Kernel::Phi3, Kernel::Phi4];
 
+    /// Every node of the stencil of a vertex at `pos` with its linear index and weight, the
+    /// kernel chosen at run time.
+    fn for_each_node(k: Kernel, pos: [f64; 3], size: [usize; 3], f: impl FnMut(usize, f64)) {
+        match k {
+            Kernel::Phi2 => Stencil::<2>::new(pos, size).for_each(size, f),
+            Kernel::Phi3 => Stencil::<3>::new(pos, size).for_each(size, f),
+            Kernel::Phi4 => Stencil::<4>::new(pos, size).for_each(size, f),
+        }
+    }
+
     /// Every kernel's weights sum to one and have zero first moment (Peskin's conditions), so
     /// constant and linear fields interpolate exactly away from the walls. Round-off only.
     #[test]
@@ -531,7 +520,7 @@ mod tests {
                 let x = 10.0 + t as f64 / 50.0;
                 // The x weights: the nodes of one x-row of the stencil (y and z weights summed).
                 let mut wx = [0.0; 32];
-                k.for_each_node([x, x, x], [32, 32, 32], |i, w| wx[i % 32] += w);
+                for_each_node(k, [x, x, x], [32, 32, 32], |i, w| wx[i % 32] += w);
                 let (mut m0, mut m1) = (0.0, 0.0);
                 for (i, w) in wx.iter().enumerate() {
                     m0 += w;
@@ -615,7 +604,7 @@ mod tests {
         for k in KERNELS {
             let mut want = vec![vec![0.0; n]; 3];
             for (p, g) in p2.iter().zip(&f) {
-                k.for_each_node(*p, size, |i, w| {
+                for_each_node(k, *p, size, |i, w| {
                     for d in 0..3 {
                         want[d][i] += w * g[d];
                     }

@@ -63,7 +63,7 @@ fn median(v: &[f64]) -> f64 {
 
 /// Process CPU time (user + system) in seconds from `/proc/self/stat`, assuming the usual
 /// 100 clock ticks per second; `None` where /proc is unavailable.
-pub fn process_cpu_seconds() -> Option<f64> {
+fn process_cpu_seconds() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/stat").ok()?;
     // Fields after the command name (which is in parentheses and may contain spaces).
     let rest = &s[s.rfind(')')? + 2..];
@@ -129,28 +129,39 @@ fn time_block(
     probe.sweep();
     probe.sweep();
     let (mut m, mut b) = (Vec::new(), Vec::new());
+    let ((), cores) = with_cores(|| {
+        for _ in 0..reps {
+            let t = Instant::now();
+            for _ in 0..steps_per_rep {
+                fluid.step();
+            }
+            m.push(n * steps_per_rep as f64 / t.elapsed().as_secs_f64() / 1e6);
+            let t = Instant::now();
+            for _ in 0..steps_per_rep {
+                probe.sweep();
+            }
+            b.push(
+                probe.bytes_per_sweep(size) * steps_per_rep as f64
+                    / t.elapsed().as_secs_f64()
+                    / 1e9,
+            );
+        }
+    });
+    (m, b, cores)
+}
+
+/// `f`'s result and the process CPU seconds per wall second it took: how many cores its
+/// threads really got on a shared machine (NaN where /proc is unavailable).
+pub fn with_cores<R>(f: impl FnOnce() -> R) -> (R, f64) {
     let c0 = process_cpu_seconds();
     let t0 = Instant::now();
-    for _ in 0..reps {
-        let t = Instant::now();
-        for _ in 0..steps_per_rep {
-            fluid.step();
-        }
-        m.push(n * steps_per_rep as f64 / t.elapsed().as_secs_f64() / 1e6);
-        let t = Instant::now();
-        for _ in 0..steps_per_rep {
-            probe.sweep();
-        }
-        b.push(
-            probe.bytes_per_sweep(size) * steps_per_rep as f64 / t.elapsed().as_secs_f64() / 1e9,
-        );
-    }
+    let r = f();
     let wall = t0.elapsed().as_secs_f64();
     let cores = match (c0, process_cpu_seconds()) {
         (Some(a), Some(c)) => (c - a) / wall,
         _ => f64::NAN,
     };
-    (m, b, cores)
+    (r, cores)
 }
 
 /// The in-place read–modify–write bandwidth of a lattice of `size` in `precision`, GB/s, in
