@@ -360,26 +360,49 @@ impl Coupler {
     /// Sorts the vertices into slabs by the first z node of their support (counting sort, so
     /// vertex order within a slab: a cell's vertices stay together, which measured faster than
     /// sorting by row, where neighbouring vertices wait on each other's writes to shared nodes).
+    /// Counted and placed in parallel over fixed chunks of vertices: a chunk's vertices of a
+    /// slab go after those of the chunks before it, which is the serial order.
     fn bin(&mut self, kernel: Kernel, size: [usize; 3], positions: &[[f64; 3]]) {
+        use rayon::prelude::*;
         let nz = size[2];
         let slabs = nz.div_ceil(SLAB);
         let slab_of = |p: &[f64; 3]| (kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize) / SLAB;
+        let chunk = 1 << 15;
+        let mut next: Vec<Vec<usize>> = positions
+            .par_chunks(chunk)
+            .map(|ps| {
+                let mut count = vec![0usize; slabs];
+                for p in ps {
+                    count[slab_of(p)] += 1;
+                }
+                count
+            })
+            .collect();
+        // Each chunk's first place per slab: slab by slab, chunk by chunk.
         self.starts.clear();
-        self.starts.resize(slabs + 1, 0);
-        for p in positions {
-            self.starts[slab_of(p) + 1] += 1;
-        }
+        let mut at = 0;
         for s in 0..slabs {
-            self.starts[s + 1] += self.starts[s];
+            self.starts.push(at);
+            for c in next.iter_mut() {
+                (c[s], at) = (at, at + c[s]);
+            }
         }
-        let mut next = self.starts[..slabs].to_vec();
-        self.order.resize(positions.len(), 0);
+        self.starts.push(at);
         self.pos_of.resize(positions.len(), 0);
-        for (v, p) in positions.iter().enumerate() {
-            let s = slab_of(p);
-            self.order[next[s]] = v as u32;
-            self.pos_of[v] = next[s] as u32;
-            next[s] += 1;
+        self.pos_of
+            .par_chunks_mut(chunk)
+            .zip(positions.par_chunks(chunk))
+            .zip(next.par_iter_mut())
+            .for_each(|((pos_of, ps), next)| {
+                for (k, p) in pos_of.iter_mut().zip(ps) {
+                    let s = slab_of(p);
+                    *k = next[s] as u32;
+                    next[s] += 1;
+                }
+            });
+        self.order.resize(positions.len(), 0);
+        for (v, &k) in self.pos_of.iter().enumerate() {
+            self.order[k as usize] = v as u32;
         }
     }
 

@@ -71,6 +71,24 @@ impl Real for f32 {
     }
 }
 
+/// `i.rem_euclid(n)` for `i` in `−n..2n` (a lattice index plus a velocity component), without
+/// the integer division, which costs more than a node's collision on some CPUs.
+#[inline(always)]
+pub(crate) fn wrap(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    debug_assert!(
+        (-n..2 * n).contains(&i),
+        "wrap: {i} is more than one period off"
+    );
+    (if i < 0 {
+        i + n
+    } else if i >= n {
+        i - n
+    } else {
+        i
+    }) as usize
+}
+
 #[inline(always)]
 fn shift<T: Real>(q: usize) -> f64 {
     if T::SHIFT {
@@ -475,9 +493,8 @@ impl<T: Real> Lattice<T> {
     /// Internal index of the neighbour `x + c` of internal node `(i, j, kk)`, wrapped in x and y.
     #[inline]
     fn nb(&self, i: usize, j: usize, kk: usize, c: [i32; 3]) -> usize {
-        let (nx, ny) = (self.nx as isize, self.ny as isize);
-        let ii = (i as isize + c[0] as isize).rem_euclid(nx) as usize;
-        let jj = (j as isize + c[1] as isize).rem_euclid(ny) as usize;
+        let ii = wrap(i as isize + c[0] as isize, self.nx);
+        let jj = wrap(j as isize + c[1] as isize, self.ny);
         let kq = (kk as isize + c[2] as isize) as usize;
         ii + self.nx * (jj + self.ny * kq)
     }
@@ -535,7 +552,7 @@ impl<T: Real> Lattice<T> {
             let c = C[q];
             if swapped {
                 // f_q of node x sits in array opp(q) at x − c_q.
-                let jj = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
+                let jj = wrap(j as isize - c[1] as isize, ny);
                 let kq = (kk as isize - c[2] as isize) as usize;
                 start[q] = self.off + OPP[q] * self.stride + nx * (jj + ny * kq);
                 sx[q] = c[0] as isize;
@@ -556,7 +573,7 @@ impl<T: Real> Lattice<T> {
         let one = |i: usize| {
             let mut v = [0.0; 4];
             for q in 0..19 {
-                let at = start[q] + (i as isize - sx[q]).rem_euclid(nx as isize) as usize;
+                let at = start[q] + wrap(i as isize - sx[q], nx);
                 let f = buf[at].get() + shift::<T>(q);
                 v[0] += f;
                 add(&mut v[1], f, C[q][0]);
@@ -704,8 +721,8 @@ impl<T: Real> Lattice<T> {
                 let mut drow = [0usize; 19];
                 for q in 0..19 {
                     let c = C[q];
-                    let js = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
-                    let jd = (j as isize + c[1] as isize).rem_euclid(ny as isize) as usize;
+                    let js = wrap(j as isize - c[1] as isize, ny);
+                    let jd = wrap(j as isize + c[1] as isize, ny);
                     let ks = (kk as isize - c[2] as isize) as usize;
                     let kd = (kk as isize + c[2] as isize) as usize;
                     srow[q] = OPP[q] * stride + nx * (js + ny * ks);
@@ -718,8 +735,8 @@ impl<T: Real> Lattice<T> {
                     let wrapped = |i: usize, src: &mut [*const T; 19], dst: &mut [*mut T; 19]| {
                         for q in 0..19 {
                             let cx = C[q][0] as isize;
-                            let is = (i as isize - cx).rem_euclid(nx as isize) as usize;
-                            let id = (i as isize + cx).rem_euclid(nx as isize) as usize;
+                            let is = wrap(i as isize - cx, nx);
+                            let id = wrap(i as isize + cx, nx);
                             src[q] = base.0.add(srow[q] + is);
                             dst[q] = base.0.add(drow[q] + id);
                         }

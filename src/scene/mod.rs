@@ -9,6 +9,7 @@ pub mod health;
 pub mod placement;
 pub mod stretch;
 
+use rayon::prelude::*;
 use std::time::Instant;
 
 use crate::contact::{self, ContactParams};
@@ -134,7 +135,9 @@ impl World {
         let size = fluid.size();
         if let Some(c) = self.cells.as_mut() {
             // (1) membrane and contact forces from the current positions
-            c.f.iter_mut().for_each(|f| *f = [0.0; 3]);
+            c.f.par_iter_mut()
+                .with_min_len(8192)
+                .for_each(|f| *f = [0.0; 3]);
             crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
             lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
             contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);
@@ -178,11 +181,14 @@ impl World {
                 .interpolate(self.kernel, size, &c.x, row, &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
-            for (x, u) in c.x.iter_mut().zip(&c.u) {
-                x[0] += u[0];
-                x[1] += u[1];
-                x[2] += u[2];
-            }
+            c.x.par_iter_mut()
+                .zip(c.u.par_iter())
+                .with_min_len(8192)
+                .for_each(|(x, u)| {
+                    x[0] += u[0];
+                    x[1] += u[1];
+                    x[2] += u[2];
+                });
             // Wall-layer anchors move with their wall: bottom −U, top +U per step.
             let (uw, half) = (fluid.wall_speed(), size[2] as f64 / 2.0);
             for a in c.anchors.iter_mut() {
