@@ -367,6 +367,8 @@ impl Coupler {
         let nz = size[2];
         let slabs = nz.div_ceil(SLAB);
         let slab_of = |p: &[f64; 3]| (kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize) / SLAB;
+        // Any fixed chunk length gives the serial order; 2^15 makes a few chunks per thread at
+        // the paper's load (556 k vertices).
         let chunk = 1 << 15;
         let mut next: Vec<Vec<usize>> = positions
             .par_chunks(chunk)

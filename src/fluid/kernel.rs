@@ -74,7 +74,7 @@ impl Real for f32 {
 /// `i.rem_euclid(n)` for `i` in `−n..2n` (a lattice index plus a velocity component), without
 /// the integer division, which costs more than a node's collision on some CPUs.
 #[inline(always)]
-pub(crate) fn wrap(i: isize, n: usize) -> usize {
+fn wrap(i: isize, n: usize) -> usize {
     let n = n as isize;
     debug_assert!(
         (-n..2 * n).contains(&i),
