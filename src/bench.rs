@@ -447,14 +447,14 @@ pub fn ibm(
         let spread = ms(t);
         let f: &crate::fluid::Fluid = fluid;
         let row =
-            |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| f.velocity_row(r % ny, r / ny, m, u);
+            |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| f.velocity_row(r % ny, r / ny, m, u);
         let t = Instant::now();
         for _ in 0..steps {
             coupler.interpolate(kernel, size, &c.x, row, &mut c.u);
         }
         let interp = ms(t);
         // The same gather from a velocity that costs nothing to compute.
-        let free = |r: usize, _: &mut [[f64; 4]], u: &mut [[f64; 3]]| u.fill([1e-3 * r as f64; 3]);
+        let free = |r: usize, _: &mut [f64], u: &mut [[f64; 3]]| u.fill([1e-3 * r as f64; 3]);
         let t = Instant::now();
         for _ in 0..steps {
             coupler.interpolate(kernel, size, &c.x, free, &mut c.u);

@@ -962,7 +962,7 @@ impl Estimate {
             lap(3, &mut t0, &mut t);
             if let Some(p) = part.as_mut() {
                 let fl = &fluid;
-                let row = |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+                let row = |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| {
                     fl.velocity_row(r % cal[1], r / cal[1], m, u)
                 };
                 p.coupler.interpolate(kernel, cal, &p.x, row, &mut p.uv);

@@ -410,7 +410,7 @@ impl Coupler {
 
     /// Interpolates the velocity to every vertex, U_v = Σ_x u(x) δ(x − X_v), with
     /// `velocity_row(r, scratch, u)` filling u of the nx nodes of row r = j + ny·k (`scratch`:
-    /// nx slots of work space). The positions must be those of the last [`Coupler::spread`]:
+    /// 4·nx values of work space). The positions must be those of the last [`Coupler::spread`]:
     /// u is evaluated once per node, on the rows that spreading wrote.
     ///
     /// Slab by slab, in the spreading's vertex order: a task owns a run of slabs and keeps u of
@@ -423,7 +423,7 @@ impl Coupler {
         kernel: Kernel,
         size: [usize; 3],
         positions: &[[f64; 3]],
-        velocity_row: impl Fn(usize, &mut [[f64; 4]], &mut [[f64; 3]]) + Sync,
+        velocity_row: impl Fn(usize, &mut [f64], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
         match kernel {
@@ -438,7 +438,7 @@ impl Coupler {
         &mut self,
         size: [usize; 3],
         positions: &[[f64; 3]],
-        velocity_row: impl Fn(usize, &mut [[f64; 4]], &mut [[f64; 3]]) + Sync,
+        velocity_row: impl Fn(usize, &mut [f64], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
         use rayon::prelude::*;
@@ -471,7 +471,7 @@ impl Coupler {
         runs.into_par_iter()
             .zip(rings.par_iter_mut())
             .for_each_init(
-                || vec![[0.0; 4]; nx],
+                || vec![0.0; 4 * nx],
                 |scratch, ((s0, s1, dst), ring)| {
                     let mut next = s0 * SLAB; // first plane not yet in the ring
                     for s in s0..s1 {
@@ -562,7 +562,7 @@ mod tests {
     #[test]
     fn linear_field_exact() {
         let size = [8, 12, 20];
-        let vel = |r: usize, _: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+        let vel = |r: usize, _: &mut [f64], u: &mut [[f64; 3]]| {
             let (y, z) = (r % 12, r / 12);
             u.fill([0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0]);
         };
@@ -684,7 +684,7 @@ mod tests {
             }
             for _ in 0..2 {
                 fl.step();
-                let (mut m, mut u) = (vec![[0.0; 4]; 7], vec![[0.0; 3]; 7]);
+                let (mut m, mut u) = (vec![0.0; 4 * 7], vec![[0.0; 3]; 7]);
                 for k in 0..6 {
                     for j in 0..5 {
                         fl.velocity_row(j, k, &mut m, &mut u);

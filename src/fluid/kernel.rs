@@ -71,6 +71,37 @@ impl Real for f32 {
     }
 }
 
+/// Adds one population's values `src` (stored, so plus `sh`) to ρ and, by the signs of its
+/// velocity (CX, CY, CZ), to the momentum sums of the same nodes.
+#[inline(always)]
+fn stream_moments<T: Real, const CX: i32, const CY: i32, const CZ: i32>(
+    [r, x, y, z]: [&mut [f64]; 4],
+    src: &[T],
+    sh: f64,
+) {
+    let n = src.len();
+    let (r, x, y, z) = (&mut r[..n], &mut x[..n], &mut y[..n], &mut z[..n]);
+    for i in 0..n {
+        let f = src[i].get() + sh;
+        r[i] += f;
+        match CX {
+            1 => x[i] += f,
+            -1 => x[i] -= f,
+            _ => {}
+        }
+        match CY {
+            1 => y[i] += f,
+            -1 => y[i] -= f,
+            _ => {}
+        }
+        match CZ {
+            1 => z[i] += f,
+            -1 => z[i] -= f,
+            _ => {}
+        }
+    }
+}
+
 /// `i.rem_euclid(n)` for `i` in `−n..2n` (a lattice index plus a velocity component), without
 /// the integer division, which costs more than a node's collision on some CPUs.
 #[inline(always)]
@@ -538,94 +569,72 @@ impl<T: Real> Lattice<T> {
     }
 
     /// ρ and momentum Σ f c of the nx nodes of row (j, k) (fluid coordinates) in the given
-    /// layout, summed over q in the order of [`Lattice::node`]: the same bits as from `node`,
-    /// without a per-node index computation. All 19 streams are read together, eight nodes at a
-    /// time, with the sums in registers (one pass over the row's data, as in the sweep).
-    pub fn row_moments(&self, j: usize, k: usize, swapped: bool, m: &mut [[f64; 4]]) {
+    /// layout, into `m` as four runs of nx (ρ, then the x, y and z momentum), summed over q in
+    /// the order of [`Lattice::node`]: the same bits as from `node`, without a per-node index
+    /// computation. One contiguous pass per population over the row (two pieces where the
+    /// swapped layout wraps in x), adding into the sums, which stay in L1: plain loops over
+    /// slices that vectorise (the earlier eight-node register blocks compiled to scalar code
+    /// with spills).
+    pub fn row_moments(&self, j: usize, k: usize, swapped: bool, m: &mut [f64]) {
         let (nx, ny) = (self.nx, self.ny);
-        assert!(m.len() == nx, "row_moments: one slot per node of a row");
+        assert!(
+            m.len() == 4 * nx,
+            "row_moments: four sums per node of a row"
+        );
+        m.fill(0.0);
+        let (rho, rest) = m.split_at_mut(nx);
+        let (jx, rest) = rest.split_at_mut(nx);
+        let (jy, jz) = rest.split_at_mut(nx);
         let kk = k + 1;
-        // f_q of node x sits at start[q] + (x − sx[q]) mod nx.
-        let mut start = [0usize; 19];
-        let mut sx = [0isize; 19];
-        for q in 0..19 {
+        let buf = &self.buf[..];
+        // Population q of the row and the shift sx of its layout: node i reads f_q at
+        // row[(i − sx) mod nx].
+        let stream = |q: usize| -> (&[T], isize) {
             let c = C[q];
-            if swapped {
+            let (start, sx) = if swapped {
                 // f_q of node x sits in array opp(q) at x − c_q.
                 let jj = wrap(j as isize - c[1] as isize, ny);
                 let kq = (kk as isize - c[2] as isize) as usize;
-                start[q] = self.off + OPP[q] * self.stride + nx * (jj + ny * kq);
-                sx[q] = c[0] as isize;
+                (
+                    self.off + OPP[q] * self.stride + nx * (jj + ny * kq),
+                    c[0] as isize,
+                )
             } else {
-                start[q] = self.off + q * self.stride + nx * (j + ny * kk);
+                (self.off + q * self.stride + nx * (j + ny * kk), 0)
+            };
+            let row = &buf[start..start + nx];
+            #[cfg(target_arch = "x86_64")]
+            for b in (0..nx * std::mem::size_of::<T>()).step_by(64) {
+                // The same stream's next row, which the next row's call reads.
+                // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
+                unsafe {
+                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                        (row.as_ptr() as *const i8).wrapping_add(nx * std::mem::size_of::<T>() + b),
+                    );
+                }
             }
-        }
-        let buf = &self.buf[..];
-        // Adds f c_q to the sums; c is ±1 or 0, so f·c is exact and a zero term adds nothing.
-        #[inline(always)]
-        fn add(v: &mut f64, f: f64, c: i32) {
-            if c == 1 {
-                *v += f;
-            } else if c == -1 {
-                *v -= f;
-            }
-        }
-        let one = |i: usize| {
-            let mut v = [0.0; 4];
-            for q in 0..19 {
-                let at = start[q] + wrap(i as isize - sx[q], nx);
-                let f = buf[at].get() + shift::<T>(q);
-                v[0] += f;
-                add(&mut v[1], f, C[q][0]);
-                add(&mut v[2], f, C[q][1]);
-                add(&mut v[3], f, C[q][2]);
-            }
-            v
+            (row, sx)
         };
-        // Nodes whose 19 values lie inside their rows without wrapping.
-        let (lo, hi) = if swapped {
-            (1.min(nx), nx.saturating_sub(1))
-        } else {
-            (0, nx)
+        // The (nodes, stored values) pieces of a row with shift sx: one, or two where it wraps.
+        let pieces = |sx: isize| match sx {
+            1 => [(1..nx, 0..nx - 1), (0..1, nx - 1..nx)],
+            -1 => [(0..nx - 1, 1..nx), (nx - 1..nx, 0..1)],
+            _ => [(0..nx, 0..nx), (0..0, 0..0)],
         };
-        const L: usize = LANES;
-        let mut i = lo;
-        while i + L <= hi {
-            let (mut r, mut jx, mut jy, mut jz) = (
-                V::<L>::splat(0.0),
-                V::splat(0.0),
-                V::splat(0.0),
-                V::splat(0.0),
-            );
-            // Unrolled over q, so that c_q is a constant and each sum only adds or subtracts.
-            macro_rules! acc {
-                ($($q:literal)*) => {$({
-                    let at = (start[$q] as isize + i as isize - sx[$q]) as usize;
-                    let src = &buf[at..at + L];
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
-                    unsafe {
-                        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                            src.as_ptr().wrapping_add(PF * 64 / std::mem::size_of::<T>())
-                                as *const i8,
-                        );
-                    }
-                    let f = V::<L>(std::array::from_fn(|l| src[l].get() + shift::<T>($q)));
-                    r = r + f;
-                    match C[$q][0] { 1 => jx = jx + f, -1 => jx = jx - f, _ => {} }
-                    match C[$q][1] { 1 => jy = jy + f, -1 => jy = jy - f, _ => {} }
-                    match C[$q][2] { 1 => jz = jz + f, -1 => jz = jz - f, _ => {} }
-                })*};
-            }
-            acc!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
-            for l in 0..L {
-                m[i + l] = [r.0[l], jx.0[l], jy.0[l], jz.0[l]];
-            }
-            i += L;
+        // Unrolled over q, so that c_q is a constant and each sum only adds or subtracts.
+        macro_rules! acc {
+            ($($q:literal)*) => {$({
+                let (row, sx) = stream($q);
+                for (d, s) in pieces(sx) {
+                    stream_moments::<T, { C[$q][0] }, { C[$q][1] }, { C[$q][2] }>(
+                        [&mut rho[d.clone()], &mut jx[d.clone()], &mut jy[d.clone()], &mut jz[d]],
+                        &row[s],
+                        shift::<T>($q),
+                    );
+                }
+            })*};
         }
-        for i in (i..hi).chain(0..lo).chain(hi.max(lo)..nx) {
-            m[i] = one(i);
-        }
+        acc!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
     }
 
     /// One sweep (collide + stream) without walls; `swapped` is the layout on entry (odd step).

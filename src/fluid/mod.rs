@@ -438,31 +438,35 @@ impl Fluid {
     }
 
     /// The velocity of [`Fluid::velocity`] (the same bits) at the nx nodes of row (j, k), with
-    /// `scratch` of nx slots: the immersed-boundary interpolation reads it row by row.
-    pub fn velocity_row(&self, j: usize, k: usize, scratch: &mut [[f64; 4]], u: &mut [[f64; 3]]) {
+    /// `scratch` of 4·nx values: the immersed-boundary interpolation reads it row by row.
+    pub fn velocity_row(&self, j: usize, k: usize, scratch: &mut [f64], u: &mut [[f64; 3]]) {
         let s = self.swapped();
         with_lat!(&self.store, lat => lat.row_moments(j, k, s, scratch));
         let (nx, b) = (self.size[0], self.params.body_force);
         let at = nx * (j + self.size[1] * k);
-        let u_of = |m: &[f64; 4], f: [f64; 3]| {
+        let (rho, rest) = scratch.split_at(nx);
+        let (mx, rest) = rest.split_at(nx);
+        let (my, mz) = rest.split_at(nx);
+        let u = &mut u[..nx];
+        // The arithmetic of `force_at` and `moments`, with the field's row sliced once.
+        let u_of = |i: usize, f: [f64; 3]| {
             [
-                (m[1] + 0.5 * f[0]) / m[0],
-                (m[2] + 0.5 * f[1]) / m[0],
-                (m[3] + 0.5 * f[2]) / m[0],
+                (mx[i] + 0.5 * f[0]) / rho[i],
+                (my[i] + 0.5 * f[1]) / rho[i],
+                (mz[i] + 0.5 * f[2]) / rho[i],
             ]
         };
-        // The arithmetic of `force_at` and `moments`, with the field's row sliced once.
         match &self.force {
             Some(f) => {
                 let r = at..at + nx;
-                let xyz = f.fx[r.clone()].iter().zip(&f.fy[r.clone()]).zip(&f.fz[r]);
-                for ((m, u), ((x, y), z)) in scratch.iter().zip(u.iter_mut()).zip(xyz) {
-                    *u = u_of(m, [b[0] + x, b[1] + y, b[2] + z]);
+                let (x, y, z) = (&f.fx[r.clone()], &f.fy[r.clone()], &f.fz[r]);
+                for i in 0..nx {
+                    u[i] = u_of(i, [b[0] + x[i], b[1] + y[i], b[2] + z[i]]);
                 }
             }
             None => {
-                for (m, u) in scratch.iter().zip(u.iter_mut()) {
-                    *u = u_of(m, b);
+                for (i, ui) in u.iter_mut().enumerate() {
+                    *ui = u_of(i, b);
                 }
             }
         }

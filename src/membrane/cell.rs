@@ -11,8 +11,10 @@
 //! removes its term from the work entirely. On CPUs with AVX-512 the first sweep runs as an
 //! eight-lane kernel (`normal_avx512`) that also does the bending of the edges each triangle
 //! owns (every edge is assigned to one of its triangles, see `CellModel`), so the edge sweep
-//! only finishes the tails; the portable loops are the fallback and the tails, and a test holds
-//! both paths to round-off. `energies` is an independent, plain evaluation
+//! only finishes the tails. On CPUs with AVX2 (and no AVX-512) both sweeps run as four-lane
+//! kernels (`normal_avx2`, `bending_avx2`) that do the portable loops' operations in the same
+//! order, so they give the same bits. The portable loops are the fallback and the tails; a test
+//! holds the AVX-512 path to round-off and the AVX2 path to the bit. `energies` is an independent, plain evaluation
 //! of the same energies (libm atan2, no caching, no fused multiply-adds) that the tests
 //! differentiate numerically. `batch_forces` evaluates many cells sharing one reference mesh in
 //! parallel (rayon, one task per cell, each cell writing only its own force slice),
@@ -414,7 +416,8 @@ impl CellModel {
     /// as five scalars per triangle from a branch-free vectorised loop over a block, then
     /// scatter-added into per-vertex padded accumulators (see `force_sweep`). Where the CPU has
     /// AVX-512, sweep (1) runs as an eight-lane kernel with the gathers in registers that also
-    /// does sweep (2) for the edges owned by its triangles (all but the tails).
+    /// does sweep (2) for the edges owned by its triangles (all but the tails); where it has
+    /// AVX2, sweeps (1) and (2) run as four-lane kernels with the same bits as the portable loops.
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -474,7 +477,7 @@ impl CellModel {
         self.normal_sweep_fused(x, s, true, false)
     }
 
-    /// `normal_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable);
+    /// `normal_sweep`, with a vector kernel where `simd` and the CPU allow (else portable);
     /// with bending on, the kernel also does the bending sweep of the edges its triangles own.
     fn normal_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> (f64, f64) {
         self.normal_sweep_fused(x, s, simd, self.params.kappa_b != 0.0)
@@ -501,6 +504,9 @@ impl CellModel {
             // SAFETY: the CPU supports the kernel's target features (checked above).
             (acc_a, acc_v, start) =
                 unsafe { normal_avx512(x, &self.tri_v, bend.then_some(edges), s) };
+        } else if simd && has_avx2() {
+            // SAFETY: the CPU supports the kernel's target features (checked here).
+            (acc_a, acc_v, start) = unsafe { normal_avx2(x, &self.tri_v, s) };
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = bend;
@@ -550,7 +556,7 @@ impl CellModel {
         self.bending_sweep_with(x, s, true)
     }
 
-    /// `bending_sweep`, with the AVX-512 kernel where `simd` and the CPU allow (else portable).
+    /// `bending_sweep`, with a vector kernel where `simd` and the CPU allow (else portable).
     fn bending_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
         let nt = self.tri.len();
@@ -566,9 +572,30 @@ impl CellModel {
             rest[0].start += da.min(nt);
             rest[1].start += db.min(ne - nt);
         }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = simd && !has_avx512() && has_avx2();
         #[cfg(not(target_arch = "x86_64"))]
         let _ = simd;
-        for r in rest {
+        // Each kind of slot whole (vector steps, then its tail) before the next, so that every
+        // lane sums its slots in the portable loop's order.
+        for mut r in rest {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                let (nrm, q) = (&s.nrm, &mut s.q);
+                // SAFETY: the CPU supports the kernel's target features (checked above).
+                r.start += unsafe {
+                    bending_avx2(
+                        x,
+                        nrm,
+                        &self.edge_v,
+                        &self.slot_theta,
+                        q,
+                        r.clone(),
+                        kb,
+                        &mut acc,
+                    )
+                };
+            }
             self.bending_portable(x, s, r, kb, &mut acc);
         }
         acc.iter().sum()
@@ -846,6 +873,297 @@ fn has_avx512() -> bool {
     std::arch::is_x86_feature_detected!("avx512f")
         && std::arch::is_x86_feature_detected!("avx2")
         && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// Whether the CPU has the target features of the AVX2 kernels (the check is cached by std).
+#[cfg(target_arch = "x86_64")]
+fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// The x, y and z lanes of four padded vectors (a 4 × 3 transpose in registers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn transpose4(p: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_pd(p[0], p[1]); // x0 x1 z0 z1
+    let t1 = _mm256_unpackhi_pd(p[0], p[1]); // y0 y1 w0 w1
+    let t2 = _mm256_unpacklo_pd(p[2], p[3]); // x2 x3 z2 z3
+    let t3 = _mm256_unpackhi_pd(p[2], p[3]); // y2 y3 w2 w3
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+    ]
+}
+
+/// The inverse of [`transpose4`]: four padded vectors (w = 0) from x, y and z lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn untranspose4(v: [std::arch::x86_64::__m256d; 3]) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let zero = _mm256_setzero_pd();
+    let u0 = _mm256_unpacklo_pd(v[0], v[1]); // x0 y0 x2 y2
+    let u1 = _mm256_unpackhi_pd(v[0], v[1]); // x1 y1 x3 y3
+    let u2 = _mm256_unpacklo_pd(v[2], zero); // z0 0 z2 0
+    let u3 = _mm256_unpackhi_pd(v[2], zero); // z1 0 z3 0
+    [
+        _mm256_permute2f128_pd::<0x20>(u0, u2),
+        _mm256_permute2f128_pd::<0x20>(u1, u3),
+        _mm256_permute2f128_pd::<0x31>(u0, u2),
+        _mm256_permute2f128_pd::<0x31>(u1, u3),
+    ]
+}
+
+/// u·v and u × v of lane vectors, with the fused multiply-adds of `dot_f` and `cross_f` (the
+/// same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn dot4(
+    u: &[std::arch::x86_64::__m256d; 3],
+    v: &[std::arch::x86_64::__m256d; 3],
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    _mm256_fmadd_pd(
+        u[0],
+        v[0],
+        _mm256_fmadd_pd(u[1], v[1], _mm256_mul_pd(u[2], v[2])),
+    )
+}
+
+/// See [`dot4`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn cross4(
+    a: &[std::arch::x86_64::__m256d; 3],
+    b: &[std::arch::x86_64::__m256d; 3],
+) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    [
+        _mm256_fmsub_pd(a[1], b[2], _mm256_mul_pd(a[2], b[1])),
+        _mm256_fmsub_pd(a[2], b[0], _mm256_mul_pd(a[0], b[2])),
+        _mm256_fmsub_pd(a[0], b[1], _mm256_mul_pd(a[1], b[0])),
+    ]
+}
+
+/// `bending::atan2_inv` on four lanes, operation for operation (selects as blends, IEEE
+/// division): the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn atan2_inv4(
+    y: std::arch::x86_64::__m256d,
+    x: std::arch::x86_64::__m256d,
+    s: std::arch::x86_64::__m256d,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    let c = |v: f64| _mm256_set1_pd(v);
+    let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
+    let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
+    let sign = c(-0.0);
+    let ax = _mm256_andnot_pd(sign, x);
+    let ay = _mm256_andnot_pd(sign, y);
+    let swap = _mm256_cmp_pd::<_CMP_GT_OQ>(ay, ax);
+    let num = _mm256_blendv_pd(ay, ax, swap);
+    let den = _mm256_blendv_pd(ax, ay, swap);
+    let den = _mm256_blendv_pd(den, c(1.0), _mm256_cmp_pd::<_CMP_EQ_OQ>(den, c(0.0)));
+    // 2^−e for den = m 2^e from the exponent bits (den ≥ 0), the exponent clamped to 2045.
+    let e = _mm256_srli_epi64::<52>(_mm256_castpd_si256(den));
+    let emax = _mm256_set1_epi64x(2045);
+    let e = _mm256_blendv_epi8(e, emax, _mm256_cmpgt_epi64(e, emax));
+    let sc = _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_sub_epi64(
+        _mm256_set1_epi64x(2046),
+        e,
+    )));
+    let (num, den) = (_mm256_mul_pd(num, sc), _mm256_mul_pd(den, sc));
+    let big = _mm256_cmp_pd::<_CMP_GT_OQ>(num, _mm256_mul_pd(c(0.66), den));
+    let n = _mm256_blendv_pd(num, _mm256_sub_pd(num, den), big);
+    let d = _mm256_blendv_pd(den, _mm256_add_pd(num, den), big);
+    let base = _mm256_and_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
+    let u = _mm256_mul_pd(n, n);
+    let w = _mm256_mul_pd(d, d);
+    let w2 = _mm256_mul_pd(w, w);
+    let w3 = _mm256_mul_pd(w2, w);
+    let w4 = _mm256_mul_pd(w2, w2);
+    let ph = _mm256_fmadd_pd(p3, w, _mm256_mul_pd(p4, u));
+    let ph = _mm256_fmadd_pd(ph, u, _mm256_mul_pd(p2, w2));
+    let ph = _mm256_fmadd_pd(ph, u, _mm256_mul_pd(p1, w3));
+    let ph = _mm256_fmadd_pd(ph, u, _mm256_mul_pd(p0, w4));
+    let qh = _mm256_fmadd_pd(q4, w, u);
+    let qh = _mm256_fmadd_pd(qh, u, _mm256_mul_pd(q3, w2));
+    let qh = _mm256_fmadd_pd(qh, u, _mm256_mul_pd(q2, w3));
+    let qh = _mm256_fmadd_pd(qh, u, _mm256_mul_pd(q1, w4));
+    let qh = _mm256_fmadd_pd(qh, u, _mm256_mul_pd(q0, _mm256_mul_pd(w4, w)));
+    let dq = _mm256_mul_pd(d, qh);
+    let rs = _mm256_div_pd(c(1.0), _mm256_mul_pd(dq, s));
+    let r = _mm256_fmadd_pd(
+        _mm256_mul_pd(n, _mm256_fmadd_pd(u, ph, qh)),
+        _mm256_mul_pd(rs, s),
+        base,
+    );
+    let r = _mm256_blendv_pd(r, _mm256_sub_pd(c(FRAC_PI_2 + MOREBITS), r), swap);
+    let neg = _mm256_cmp_pd::<_CMP_LT_OQ>(x, c(0.0));
+    let r = _mm256_blendv_pd(r, _mm256_sub_pd(c(PI + 2.0 * MOREBITS), r), neg);
+    let th = _mm256_or_pd(_mm256_andnot_pd(sign, r), _mm256_and_pd(sign, y));
+    (th, _mm256_mul_pd(rs, dq))
+}
+
+/// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
+/// four per step with AVX2: each corner's four padded positions transposed in registers, the
+/// normals transposed back into their padded slots, the area and volume sums kept in two
+/// registers of four lanes (triangle j in lane j mod 8, as the portable loop's sums). Operation
+/// for operation the portable loop, so every cached value and sum has the same bits. Returns
+/// the eight lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA. Every vertex index is clamped to `x` before a load; all
+/// other reads and writes go to indices below the shortest length of their arrays.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn normal_avx2(
+    x: &[Acc],
+    tri_v: &[Vec<u32>; 3],
+    s: &mut Scratch,
+) -> ([f64; LANES], [f64; LANES], usize) {
+    use std::arch::x86_64::*;
+    let Scratch {
+        metric, nrm, rn, ..
+    } = s;
+    let nt = tri_v
+        .iter()
+        .map(|v| v.len())
+        .chain(metric.iter().map(|v| v.len()))
+        .chain([nrm.len(), rn.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = nt / 8 * 8;
+    if n8 == 0 || x.is_empty() {
+        return ([0.0; LANES], [0.0; LANES], 0);
+    }
+    let last = x.len() - 1;
+    let xp = x.as_ptr() as *const f64;
+    let np = nrm.as_mut_ptr() as *mut f64;
+    let ld =
+        |v: &[u32], j: usize| _mm256_loadu_pd(xp.add(4 * (*v.get_unchecked(j) as usize).min(last)));
+    let corner =
+        |v: &[u32], j: usize| transpose4([ld(v, j), ld(v, j + 1), ld(v, j + 2), ld(v, j + 3)]);
+    let sub = |a: &[__m256d; 3], b: &[__m256d; 3]| [0, 1, 2].map(|k| _mm256_sub_pd(a[k], b[k]));
+    let xr = x[0].0.map(|v| _mm256_set1_pd(v));
+    let xr = [xr[0], xr[1], xr[2]];
+    let [g11, g12, g22] = metric;
+    let mut acc_a = [_mm256_setzero_pd(); 2];
+    let mut acc_v = [_mm256_setzero_pd(); 2];
+    for j in (0..n8).step_by(4) {
+        let h = (j / 4) % 2;
+        let x0 = corner(&tri_v[0], j);
+        let x1 = corner(&tri_v[1], j);
+        let x2 = corner(&tri_v[2], j);
+        let a = sub(&x1, &x0);
+        let c = sub(&x2, &x0);
+        _mm256_storeu_pd(g11.as_mut_ptr().add(j), dot4(&a, &a));
+        _mm256_storeu_pd(g12.as_mut_ptr().add(j), dot4(&a, &c));
+        _mm256_storeu_pd(g22.as_mut_ptr().add(j), dot4(&c, &c));
+        let nv = cross4(&a, &c);
+        let n2 = dot4(&nv, &nv);
+        let r = _mm256_div_pd(_mm256_set1_pd(1.0), _mm256_sqrt_pd(n2));
+        _mm256_storeu_pd(rn.as_mut_ptr().add(j), r);
+        acc_a[h] = _mm256_add_pd(acc_a[h], _mm256_mul_pd(n2, r));
+        acc_v[h] = _mm256_add_pd(acc_v[h], dot4(&sub(&x0, &xr), &nv));
+        for (k, p) in untranspose4(nv).into_iter().enumerate() {
+            _mm256_storeu_pd(np.add(4 * (j + k)), p);
+        }
+    }
+    let mut a = [0.0; LANES];
+    let mut v = [0.0; LANES];
+    for h in 0..2 {
+        _mm256_storeu_pd(a.as_mut_ptr().add(4 * h), acc_a[h]);
+        _mm256_storeu_pd(v.as_mut_ptr().add(4 * h), acc_v[h]);
+    }
+    (a, v, n8)
+}
+
+/// The portable bending loop (see `CellModel::bending_portable`) over the first ⌊len/8⌋·8 of
+/// the edge `slots`, four per step with AVX2: the edge vectors and both normals transposed in
+/// registers, `atan2_inv4`, the energies added into `acc` (slot `slots.start` + i in lane
+/// i mod 8, as the portable loop). Operation for operation the portable loop: the same bits.
+/// Returns the number of slots done.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA. Vertex and triangle indices are clamped to `x` and `nrm`
+/// before a load; all other reads and writes go to indices below the shortest length of their
+/// arrays.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn bending_avx2(
+    x: &[Acc],
+    nrm: &[Acc],
+    edge_v: &[Vec<u32>; 4],
+    theta_eq: &[f64],
+    q: &mut [f64],
+    slots: std::ops::Range<usize>,
+    kb: f64,
+    acc: &mut [f64; LANES],
+) -> usize {
+    use std::arch::x86_64::*;
+    use std::f64::consts::PI;
+    let end = edge_v
+        .iter()
+        .map(|v| v.len())
+        .chain([slots.end, theta_eq.len(), q.len()])
+        .min()
+        .unwrap_or(0);
+    let n8 = end.saturating_sub(slots.start) / 8 * 8;
+    if n8 == 0 || x.is_empty() || nrm.is_empty() {
+        return 0;
+    }
+    let (lastv, lastt) = (x.len() - 1, nrm.len() - 1);
+    let (xp, np) = (x.as_ptr() as *const f64, nrm.as_ptr() as *const f64);
+    let ld = |p: *const f64, v: &[u32], j: usize, last: usize| {
+        _mm256_loadu_pd(p.add(4 * (*v.get_unchecked(j) as usize).min(last)))
+    };
+    let c = |v: f64| _mm256_set1_pd(v);
+    let [va, vb, ta, tb] = edge_v;
+    let mut en = [
+        _mm256_loadu_pd(acc.as_ptr()),
+        _mm256_loadu_pd(acc.as_ptr().add(4)),
+    ];
+    for j in (slots.start..slots.start + n8).step_by(4) {
+        let h = ((j - slots.start) / 4) % 2;
+        let ev = |l: usize| _mm256_sub_pd(ld(xp, vb, j + l, lastv), ld(xp, va, j + l, lastv));
+        let e = transpose4([ev(0), ev(1), ev(2), ev(3)]);
+        let nt = |t: &[u32]| {
+            transpose4([
+                ld(np, t, j, lastt),
+                ld(np, t, j + 1, lastt),
+                ld(np, t, j + 2, lastt),
+                ld(np, t, j + 3, lastt),
+            ])
+        };
+        let (a, b) = (nt(ta), nt(tb));
+        // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
+        let l = _mm256_sqrt_pd(dot4(&e, &e));
+        let (th, il) = atan2_inv4(dot4(&cross4(&a, &b), &e), _mm256_mul_pd(dot4(&a, &b), l), l);
+        // d = θ − θ^eq wrapped into (−π, π] (`wrap_angle`).
+        let d = _mm256_sub_pd(th, _mm256_loadu_pd(theta_eq.as_ptr().add(j)));
+        let hi = _mm256_cmp_pd::<_CMP_GT_OQ>(d, c(PI));
+        let lo = _mm256_cmp_pd::<_CMP_LE_OQ>(d, c(-PI));
+        let w = _mm256_blendv_pd(d, _mm256_sub_pd(d, c(2.0 * PI)), hi);
+        let d = _mm256_blendv_pd(w, _mm256_add_pd(d, c(2.0 * PI)), lo);
+        let kd = _mm256_mul_pd(c(kb), d);
+        en[h] = _mm256_add_pd(en[h], _mm256_mul_pd(kd, d));
+        let qv = _mm256_mul_pd(_mm256_mul_pd(c(2.0), kd), il);
+        _mm256_storeu_pd(q.as_mut_ptr().add(j), qv);
+    }
+    _mm256_storeu_pd(acc.as_mut_ptr(), en[0]);
+    _mm256_storeu_pd(acc.as_mut_ptr().add(4), en[1]);
+    n8
 }
 
 /// What the normal kernel needs for the bending of the edges its triangles own: per edge slot
@@ -1321,8 +1639,9 @@ mod tests {
         // the same formulas with divisions and square roots where the kernels refine 14-bit
         // estimates by two Newton steps: every cached value, q, A, V and the energy agree to a
         // few ulp, so 1e-12 of the largest value (resp. relative 1e-12) is generous and still
-        // far below any modelling error. On a CPU without AVX-512 both runs take the portable
-        // loops.
+        // far below any modelling error. On a CPU with AVX2 but without AVX-512 the kernels are
+        // the AVX2 ones, which do the portable loops' operations in the same order: there every
+        // value must have the same bits (without AVX2 both runs are the portable loops).
         let rbc = Mesh::rbc(9.0, 9);
         let mut x1 = rbc.positions.clone();
         perturb_positions(&mut x1, 0.1 * rbc.mean_edge_length(), 3);
@@ -1335,6 +1654,28 @@ mod tests {
             let (ap, vp, qp, ep, sp) = sweeps(&model, x, false);
             let nt = model.triangles.len();
             let flat = |s: &Scratch| -> Vec<f64> { s.nrm[..nt].iter().flat_map(|n| n.0).collect() };
+            #[cfg(target_arch = "x86_64")]
+            let exact = !has_avx512();
+            #[cfg(not(target_arch = "x86_64"))]
+            let exact = true;
+            if exact {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&flat(&sv)), bits(&flat(&sp)), "normals");
+                assert_eq!(bits(&sv.rn[..nt]), bits(&sp.rn[..nt]), "1/|N|");
+                for k in 0..3 {
+                    assert_eq!(
+                        bits(&sv.metric[k][..nt]),
+                        bits(&sp.metric[k][..nt]),
+                        "metric"
+                    );
+                }
+                assert_eq!(bits(&qv), bits(&qp), "q");
+                assert_eq!(
+                    bits(&[av, vv, ev]),
+                    bits(&[ap, vp, ep]),
+                    "area, volume, bending energy"
+                );
+            }
             let mut worst = rel_diff(&flat(&sv), &flat(&sp));
             worst = worst.max(rel_diff(&sv.rn[..nt], &sp.rn[..nt]));
             for k in 0..3 {

@@ -174,7 +174,7 @@ impl World {
         if let Some(c) = self.cells.as_mut() {
             // (4, 5) velocity with the half-force correction, interpolated to the vertices
             let f: &Fluid = fluid;
-            let row = |r: usize, m: &mut [[f64; 4]], u: &mut [[f64; 3]]| {
+            let row = |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| {
                 f.velocity_row(r % size[1], r / size[1], m, u)
             };
             self.coupler
