@@ -875,10 +875,14 @@ fn has_avx512() -> bool {
         && std::arch::is_x86_feature_detected!("fma")
 }
 
-/// Whether the CPU has the target features of the AVX2 kernels (the check is cached by std).
+/// Whether the CPU has the target features of the AVX2 kernels (the check is cached by std),
+/// in a build whose portable loops use fused multiply-adds too (`mesh::fma`): only then do
+/// both give the same bits.
 #[cfg(target_arch = "x86_64")]
 fn has_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    cfg!(target_feature = "fma")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// The x, y and z lanes of four padded vectors (a 4 × 3 transpose in registers).
