@@ -69,7 +69,7 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 #[inline(always)]
 pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const MOREBITS: f64 = ATAN_MOREBITS;
     const P: [f64; 5] = ATAN_P;
     const Q: [f64; 5] = ATAN_Q;
     let ax = x.abs();
@@ -109,6 +109,8 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     (r.copysign(y), rs * dq)
 }
 
+/// Cephes' π/2 − fl(π/2), added back to the reduced-argument constants (π/4, π/2, π).
+pub(crate) const ATAN_MOREBITS: f64 = 6.123_233_995_736_766e-17;
 /// Cephes atan numerator P(z²), constant term first.
 pub(crate) const ATAN_P: [f64; 5] = [
     -6.485_021_904_942_025e1,

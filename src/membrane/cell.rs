@@ -21,7 +21,9 @@
 //! bit-identical for any thread count.
 
 use super::area::AreaParams;
-use super::bending::{atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_P, ATAN_Q};
+use super::bending::{
+    atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_MOREBITS, ATAN_P, ATAN_Q,
+};
 use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
 use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
@@ -966,7 +968,7 @@ fn atan2_inv4(
 ) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
     use std::arch::x86_64::*;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const MOREBITS: f64 = ATAN_MOREBITS;
     let c = |v: f64| _mm256_set1_pd(v);
     let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
     let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
@@ -1058,8 +1060,7 @@ unsafe fn normal_avx2(
     let corner =
         |v: &[u32], j: usize| transpose4([ld(v, j), ld(v, j + 1), ld(v, j + 2), ld(v, j + 3)]);
     let sub = |a: &[__m256d; 3], b: &[__m256d; 3]| [0, 1, 2].map(|k| _mm256_sub_pd(a[k], b[k]));
-    let xr = x[0].0.map(|v| _mm256_set1_pd(v));
-    let xr = [xr[0], xr[1], xr[2]];
+    let xr = [0, 1, 2].map(|k| _mm256_set1_pd(x[0].0[k]));
     let [g11, g12, g22] = metric;
     let mut acc_a = [_mm256_setzero_pd(); 2];
     let mut acc_v = [_mm256_setzero_pd(); 2];
@@ -1198,7 +1199,7 @@ fn bend8(
 ) -> std::arch::x86_64::__m512d {
     use std::arch::x86_64::*;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const MOREBITS: f64 = ATAN_MOREBITS;
     let c = |v: f64| _mm512_set1_pd(v);
     let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
     let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
