@@ -366,11 +366,11 @@ pub struct IbmBenchReport {
     pub kernel: String,
     /// Threads of the timed run.
     pub threads: usize,
-    /// Lattice nodes per second (millions) through spreading + interpolation, all threads.
+    /// Lattice nodes per second (millions) through spreading, velocity and interpolation, all threads.
     pub mlups: f64,
     /// The same with one thread.
     pub mlups_1t: f64,
-    /// Spreading + interpolation, ms per step, all threads, preset's kernel.
+    /// Spreading + velocity + interpolation, ms per step, all threads, preset's kernel.
     pub ms_per_step: f64,
     /// Each kernel, all threads.
     pub by_kernel: Vec<IbmTiming>,
@@ -389,9 +389,9 @@ pub struct IbmTiming {
     pub kernel: String,
     /// Binning the vertices into slabs and spreading their forces, ms.
     pub spread_ms: f64,
-    /// Interpolation with the lattice velocity computed on the way, ms.
+    /// Interpolation (the gather from the lattice velocity), ms.
     pub interpolate_ms: f64,
-    /// Of which the lattice velocity (interpolation minus the same with a free velocity), ms.
+    /// The lattice velocity: what it adds to the fluid step that takes it, ms.
     pub velocity_ms: f64,
     /// Vertices spread and interpolated per second (millions), all threads.
     pub mvertices_per_s: f64,
@@ -434,7 +434,6 @@ pub fn ibm(
         cells.as_mut().expect("checked above"),
     );
     let vertices = c.x.len();
-    let ny = size[1];
     let mut time = |kernel: Kernel| {
         let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3 / steps as f64;
         let t = Instant::now();
@@ -445,22 +444,29 @@ pub fn ibm(
             coupler.spread(kernel, size, &c.x, &c.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
         }
         let spread = ms(t);
-        let f: &crate::fluid::Fluid = fluid;
-        let row =
-            |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| f.velocity_row(r % ny, r / ny, m, u);
+        // The fluid step with the velocity and without it, two steps (an even and an odd one)
+        // of each in turn, so that both see the same machine.
+        let (mut plain, mut with) = (0.0, 0.0);
+        let nodes = fluid.nodes();
+        for _ in 0..steps.div_ceil(2) {
+            let t = Instant::now();
+            fluid.step();
+            fluid.step();
+            plain += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            for _ in 0..2 {
+                let (rows, u) = coupler.velocity_out(nodes);
+                fluid.step_with_velocity(rows, u);
+            }
+            with += t.elapsed().as_secs_f64();
+        }
+        let pairs = (2 * steps.div_ceil(2)) as f64;
+        let velocity = (with - plain).max(0.0) * 1e3 / pairs;
         let t = Instant::now();
         for _ in 0..steps {
-            coupler.interpolate(kernel, size, &c.x, row, &mut c.u);
+            coupler.interpolate(kernel, size, &c.x, &mut c.u);
         }
-        let interp = ms(t);
-        // The same gather from a velocity that costs nothing to compute.
-        let free = |r: usize, _: &mut [f64], u: &mut [[f64; 3]]| u.fill([1e-3 * r as f64; 3]);
-        let t = Instant::now();
-        for _ in 0..steps {
-            coupler.interpolate(kernel, size, &c.x, free, &mut c.u);
-        }
-        let gather = ms(t);
-        (spread, interp, (interp - gather).max(0.0))
+        (spread, ms(t), velocity)
     };
     let (by_kernel, cores) = crate::fluid::bench::with_cores(|| {
         [2u8, 3, 4].map(|k| {
@@ -474,16 +480,18 @@ pub fn ibm(
             }
         })
     });
-    let (s1, i1, _) = pool(1).install(|| time(Kernel::from_points(plan.kernel)));
+    let (s1, i1, v1) = pool(1).install(|| time(Kernel::from_points(plan.kernel)));
     let main = by_kernel
         .iter()
         .find(|t| t.kernel == format!("phi{}", plan.kernel))
         .expect("the preset's kernel is one of the three");
-    let ms = main.spread_ms + main.interpolate_ms;
+    let ms = main.spread_ms + main.velocity_ms + main.interpolate_ms;
     let nodes = plan.nodes() as f64;
     let mlups = nodes / (ms * 1e3);
-    // Per node: the spreading writes 3 force values; the velocity reads 19 populations and the
-    // 3 force values (populations in the fluid's precision, force in f64).
+    // Per node: the spreading writes 3 force values; the velocity, as a pass of its own, would
+    // read 19 populations and the 3 force values (populations in the fluid's precision, force
+    // in f64). Taken inside the sweep it reads the populations from cache, so this bounds it
+    // from above.
     let population = crate::fluid::Fluid::bytes_per_update_of(plan.fluid.precision) / 38.0;
     let bytes = 19.0 * population + 6.0 * 8.0;
     let roofline =
@@ -496,7 +504,7 @@ pub fn ibm(
         kernel: main.kernel.clone(),
         threads,
         mlups,
-        mlups_1t: nodes / ((s1 + i1) * 1e3),
+        mlups_1t: nodes / ((s1 + v1 + i1) * 1e3),
         ms_per_step: ms,
         by_kernel: by_kernel.to_vec(),
         steps,

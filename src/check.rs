@@ -958,14 +958,16 @@ impl Estimate {
                     .spread(kernel, cal, &p.x, &p.f, &mut ff.fx, &mut ff.fy, &mut ff.fz);
                 lap(2, &mut t0, &mut t);
             }
-            fluid.step();
+            match part.as_mut() {
+                Some(p) => {
+                    let (rows, u) = p.coupler.velocity_out(fluid.nodes());
+                    fluid.step_with_velocity(rows, u);
+                }
+                None => fluid.step(),
+            }
             lap(3, &mut t0, &mut t);
             if let Some(p) = part.as_mut() {
-                let fl = &fluid;
-                let row = |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| {
-                    fl.velocity_row(r % cal[1], r / cal[1], m, u)
-                };
-                p.coupler.interpolate(kernel, cal, &p.x, row, &mut p.uv);
+                p.coupler.interpolate(kernel, cal, &p.x, &mut p.uv);
                 for (q, v) in p.xa.iter_mut().zip(&p.uv) {
                     for d in 0..3 {
                         q[d] += v[d];

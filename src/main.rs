@@ -409,21 +409,21 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         );
                         println!("  cells: {}", r.placement);
                         println!(
-                            "  {:>6} {:>10} {:>12} {:>14} {:>16}",
-                            "kernel", "spread ms", "interp ms", "of it u(x) ms", "Mvertices/s"
+                            "  {:>6} {:>10} {:>16} {:>12} {:>16}",
+                            "kernel", "spread ms", "u(x) in step ms", "interp ms", "Mvertices/s"
                         );
                         for k in &r.by_kernel {
                             println!(
-                                "  {:>6} {:>10.2} {:>12.2} {:>14.2} {:>16.1}",
+                                "  {:>6} {:>10.2} {:>16.2} {:>12.2} {:>16.1}",
                                 k.kernel,
                                 k.spread_ms,
-                                k.interpolate_ms,
                                 k.velocity_ms,
+                                k.interpolate_ms,
                                 k.mvertices_per_s
                             );
                         }
                         let f = &r.roofline;
-                        println!("  {}: {:.1} MLUPS through spreading + interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
+                        println!("  {}: {:.1} MLUPS through spreading, velocity and interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
                     }
                     Ok(())
                 }

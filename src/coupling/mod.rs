@@ -199,27 +199,37 @@ pub struct Coupler {
     pos_of: Vec<u32>,
     /// Interpolated velocities in `order`.
     sorted_u: Vec<[f64; 3]>,
-    /// Lattice velocity of the last [`RING`] planes, one ring per interpolation task.
-    rings: Vec<Vec<[f64; 3]>>,
+    /// Lattice velocity, every node (filled by the fluid's step on the rows in `rows`).
+    u: Vec<[f64; 3]>,
 }
 
-/// Planes of lattice velocity an interpolation task keeps: the 2 SLAB − 1 that one slab's
-/// vertices read, rounded up.
-const RING: usize = 2 * SLAB;
+/// How many vertices ahead interpolation prefetches the lattice velocity.
+const PREFETCH: usize = 8;
 
-/// Interpolation's runs: a few per thread (each run recomputes SLAB − 1 planes of the one
-/// before it).
+/// Interpolation's runs of slabs: a few per thread.
 fn slabs_per_run(slabs: usize) -> usize {
-    slabs.div_ceil(2 * rayon::current_num_threads()).max(1)
+    slabs.div_ceil(4 * rayon::current_num_threads()).max(1)
 }
 
 impl Coupler {
     /// Bytes kept between steps for `vertices` vertices in a box of `size`: per vertex its slab
-    /// order, its place in it and its sorted velocity; per interpolation run a ring of planes.
+    /// order, its place in it and its sorted velocity; per node the lattice velocity.
     pub fn memory_bytes(size: [usize; 3], vertices: usize) -> usize {
-        let slabs = size[2].div_ceil(SLAB);
-        let runs = slabs.div_ceil(slabs_per_run(slabs));
-        vertices * (4 + 4 + 24) + runs * RING * size[0] * size[1] * 24 + size[1] * size[2]
+        let [nx, ny, nz] = size;
+        vertices * (4 + 4 + 24) + nx * ny * nz * 24 + ny * nz
+    }
+
+    /// Where the fluid's step leaves the lattice velocity for [`Coupler::interpolate`]: the rows
+    /// the last spreading wrote (r = j + ny·k; the vertices' stencils cover exactly these) and
+    /// the velocity of every node of a box of `nodes` (for
+    /// [`crate::fluid::Fluid::step_with_velocity`]).
+    ///
+    /// # Panics
+    /// Before the first [`Coupler::spread`].
+    pub fn velocity_out(&mut self, nodes: usize) -> (&[bool], &mut [[f64; 3]]) {
+        assert!(!self.rows.is_empty(), "velocity_out: spread first");
+        self.u.resize(nodes, [0.0; 3]);
+        (&self.rows, &mut self.u)
     }
 
     /// Zeroes the force left by the last spreading and adds the vertex forces to the field:
@@ -408,28 +418,24 @@ impl Coupler {
         }
     }
 
-    /// Interpolates the velocity to every vertex, U_v = Σ_x u(x) δ(x − X_v), with
-    /// `velocity_row(r, scratch, u)` filling u of the nx nodes of row r = j + ny·k (`scratch`:
-    /// 4·nx values of work space). The positions must be those of the last [`Coupler::spread`]:
-    /// u is evaluated once per node, on the rows that spreading wrote.
+    /// Interpolates the lattice velocity that the fluid's step left in [`Coupler::velocity_out`]
+    /// to every vertex, U_v = Σ_x u(x) δ(x − X_v). The positions must be those of the last
+    /// [`Coupler::spread`] (the velocity is there only on the rows it wrote).
     ///
-    /// Slab by slab, in the spreading's vertex order: a task owns a run of slabs and keeps u of
-    /// the last [`RING`] planes, so a vertex reads u from cache right after it was computed and
-    /// the lattice velocity is never stored whole. Each node's u comes from the same function
-    /// whichever task computes it (the planes at the start of a run are computed by two tasks),
-    /// so the result is the same for any thread count.
+    /// Slab by slab in the spreading's vertex order (a cell's vertices together, so neighbouring
+    /// vertices read the same cache lines), runs of slabs in parallel; each vertex sums its nodes
+    /// in a fixed order, so the result is the same for any thread count.
     pub fn interpolate(
         &mut self,
         kernel: Kernel,
         size: [usize; 3],
         positions: &[[f64; 3]],
-        velocity_row: impl Fn(usize, &mut [f64], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
         match kernel {
-            Kernel::Phi2 => self.interpolate_n::<2>(size, positions, velocity_row, out),
-            Kernel::Phi3 => self.interpolate_n::<3>(size, positions, velocity_row, out),
-            Kernel::Phi4 => self.interpolate_n::<4>(size, positions, velocity_row, out),
+            Kernel::Phi2 => self.interpolate_n::<2>(size, positions, out),
+            Kernel::Phi3 => self.interpolate_n::<3>(size, positions, out),
+            Kernel::Phi4 => self.interpolate_n::<4>(size, positions, out),
         }
     }
 
@@ -438,7 +444,6 @@ impl Coupler {
         &mut self,
         size: [usize; 3],
         positions: &[[f64; 3]],
-        velocity_row: impl Fn(usize, &mut [f64], &mut [[f64; 3]]) + Sync,
         out: &mut [[f64; 3]],
     ) {
         use rayon::prelude::*;
@@ -446,11 +451,12 @@ impl Coupler {
         let layer = nx * ny;
         assert!(
             self.rows.len() == ny * nz
+                && self.u.len() == layer * nz
                 && out.len() == positions.len()
                 && self.order.len() == positions.len(),
-            "interpolate: call spread at the same positions first"
+            "interpolate: call spread at the same positions first, and step the fluid into velocity_out"
         );
-        let (order, starts, rows) = (&self.order[..], &self.starts[..], &self.rows[..]);
+        let (order, starts, u) = (&self.order[..], &self.starts[..], &self.u[..]);
         let slabs = starts.len() - 1;
         let per = slabs_per_run(slabs);
         let mut sorted = std::mem::take(&mut self.sorted_u);
@@ -460,63 +466,65 @@ impl Coupler {
         for s0 in (0..slabs).step_by(per) {
             let s1 = (s0 + per).min(slabs);
             let (a, b) = rest.split_at_mut(starts[s1] - starts[s0]);
-            runs.push((s0, s1, a));
+            runs.push((s0, a));
             rest = b;
         }
-        let mut rings = std::mem::take(&mut self.rings);
-        rings.resize_with(runs.len(), Vec::new);
-        rings
-            .iter_mut()
-            .for_each(|r| r.resize(RING * layer, [0.0; 3]));
-        runs.into_par_iter()
-            .zip(rings.par_iter_mut())
-            .for_each_init(
-                || vec![0.0; 4 * nx],
-                |scratch, ((s0, s1, dst), ring)| {
-                    let mut next = s0 * SLAB; // first plane not yet in the ring
-                    for s in s0..s1 {
-                        // A vertex of slab s has its first z node in [SLAB s, SLAB s + SLAB) and at
-                        // most SLAB nodes, so it reads planes [SLAB s, SLAB s + 2 SLAB − 1).
-                        let need = (s * SLAB + 2 * SLAB - 1).min(nz);
-                        while next < need {
-                            let slot = (next % RING) * layer;
-                            for j in 0..ny {
-                                let r = j + ny * next;
-                                if rows[r] {
-                                    let at = slot + j * nx;
-                                    velocity_row(r, scratch, &mut ring[at..at + nx]);
+        let kernel = const { Kernel::from_points(N as u8) };
+        // The first node of the stencil of the vertex at `p` (wrapped in x and y, clamped in z).
+        let corner = |p: &[f64; 3]| {
+            let i = kernel.first(p[0]).rem_euclid(nx as i64) as usize;
+            let j = kernel.first(p[1]).rem_euclid(ny as i64) as usize;
+            let k = kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize;
+            i + nx * (j + ny * k)
+        };
+        runs.into_par_iter().for_each(|(s0, dst)| {
+            let first = starts[s0];
+            let mine = &order[first..first + dst.len()];
+            for (k, &v) in mine.iter().enumerate() {
+                // The velocity is mostly in memory (written by the fluid's sweep): ask for the
+                // rows of the vertex PREFETCH places ahead.
+                #[cfg(target_arch = "x86_64")]
+                if let Some(&w) = mine.get(k + PREFETCH) {
+                    let at = corner(&positions[w as usize]);
+                    for c in 0..N {
+                        for b in 0..N {
+                            let r = at + b * nx + c * layer;
+                            for a in [r, r + N - 1] {
+                                // SAFETY: a prefetch is a hint; it never faults.
+                                unsafe {
+                                    std::arch::x86_64::_mm_prefetch::<
+                                        { std::arch::x86_64::_MM_HINT_T0 },
+                                    >(
+                                        u.as_ptr().wrapping_add(a) as *const i8
+                                    );
                                 }
                             }
-                            next += 1;
-                        }
-                        let base = starts[s] - starts[s0];
-                        for (k, &v) in order[starts[s]..starts[s + 1]].iter().enumerate() {
-                            let st = Stencil::<N>::new(positions[v as usize], size);
-                            let mut acc = [0.0; 3];
-                            for c in 0..N {
-                                for b in 0..N {
-                                    let wyz = st.wy[b] * st.wz[c];
-                                    let row = (st.iz[c] % RING) * layer + st.iy[b] * nx;
-                                    for a in 0..N {
-                                        let (u, w) = (&ring[st.ix[a] + row], st.wx[a] * wyz);
-                                        acc[0] += w * u[0];
-                                        acc[1] += w * u[1];
-                                        acc[2] += w * u[2];
-                                    }
-                                }
-                            }
-                            dst[base + k] = acc;
                         }
                     }
-                },
-            );
+                }
+                let st = Stencil::<N>::new(positions[v as usize], size);
+                let mut acc = [0.0; 3];
+                for c in 0..N {
+                    for b in 0..N {
+                        let wyz = st.wy[b] * st.wz[c];
+                        let row = st.iz[c] * layer + st.iy[b] * nx;
+                        for a in 0..N {
+                            let (u, w) = (&u[st.ix[a] + row], st.wx[a] * wyz);
+                            acc[0] += w * u[0];
+                            acc[1] += w * u[1];
+                            acc[2] += w * u[2];
+                        }
+                    }
+                }
+                dst[k] = acc;
+            }
+        });
         let pos_of = &self.pos_of[..];
         out.par_iter_mut()
             .zip(pos_of.par_iter())
             .with_min_len(4096)
             .for_each(|(u, &k)| *u = sorted[k as usize]);
         self.sorted_u = sorted;
-        self.rings = rings;
     }
 }
 
@@ -562,10 +570,6 @@ mod tests {
     #[test]
     fn linear_field_exact() {
         let size = [8, 12, 20];
-        let vel = |r: usize, _: &mut [f64], u: &mut [[f64; 3]]| {
-            let (y, z) = (r % 12, r / 12);
-            u.fill([0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0]);
-        };
         for k in KERNELS {
             let pos = vec![[0.2, 5.3, 9.7], [7.9, 6.1, 4.4]];
             let mut out = vec![[0.0; 3]; 2];
@@ -575,7 +579,12 @@ mod tests {
                 unreachable!()
             };
             ib.spread(k, size, &pos, &[[0.0; 3]; 2], fx, fy, fz);
-            ib.interpolate(k, size, &pos, vel, &mut out);
+            let (_, u) = ib.velocity_out(8 * 12 * 20);
+            for (n, u) in u.iter_mut().enumerate() {
+                let (y, z) = ((n / 8) % 12, n / (8 * 12));
+                *u = [0.3 + 0.01 * (z as f64 + 0.5), 0.02 * (y as f64 + 0.5), 0.0];
+            }
+            ib.interpolate(k, size, &pos, &mut out);
             for (p, u) in pos.iter().zip(&out) {
                 assert!((u[0] - (0.3 + 0.01 * p[2])).abs() < 1e-14, "{k:?} {u:?}");
                 assert!((u[1] - 0.02 * p[1]).abs() < 1e-14, "{k:?} {u:?}");
@@ -664,37 +673,52 @@ mod tests {
         }
     }
 
-    /// The row-wise velocity the interpolation reads is bit-identical to the per-node
-    /// `Fluid::velocity`, in both layouts of the in-place lattice (even and odd step counts),
-    /// with a force field and in f32 storage too.
+    /// The velocity a step leaves behind (most planes taken inside the sweep, the chunks' edge
+    /// planes and the wall planes after it) is `Fluid::velocity` after the step, bit for bit,
+    /// in both layouts, both precisions and for any thread count, on the flagged rows only.
     #[test]
-    fn velocity_rows_match_nodes() {
+    fn step_velocity_matches_nodes() {
         use crate::fluid::{Fluid, FluidParams, InitialFlow, Precision};
-        let size = [7, 5, 6];
-        for precision in [Precision::F64, Precision::F32] {
-            let params = FluidParams {
-                precision,
-                ..Default::default()
-            };
-            let mut fl = Fluid::new(size, &params, 0.05, true, InitialFlow::Couette);
-            let ff = fl.force_field_mut().unwrap();
-            for i in 0..7 * 5 * 6 {
-                ff.fx[i] = 1e-4 * (i % 7) as f64;
-                ff.fz[i] = -2e-4 * (i % 5) as f64;
-            }
-            for _ in 0..2 {
-                fl.step();
-                let (mut m, mut u) = (vec![0.0; 4 * 7], vec![[0.0; 3]; 7]);
-                for k in 0..6 {
-                    for j in 0..5 {
-                        fl.velocity_row(j, k, &mut m, &mut u);
-                        for (i, ui) in u.iter().enumerate() {
-                            let want = fl.velocity(i + 7 * (j + 5 * k));
-                            assert!(
-                                want == *ui,
-                                "{precision:?} ({i},{j},{k}): {ui:?} vs {want:?}"
-                            );
-                        }
+        // nz = 40 gives several chunks of planes with 2 or more threads; nz = 3 one chunk
+        // with no plane inside it.
+        for (size, threads) in [
+            ([9, 6, 40], 2),
+            ([9, 6, 40], 3),
+            ([9, 6, 40], 1),
+            ([5, 4, 3], 2),
+        ] {
+            let [nx, ny, nz] = size;
+            let n = nx * ny * nz;
+            let rows: Vec<bool> = (0..ny * nz).map(|r| r % 5 != 3).collect();
+            for precision in [Precision::F64, Precision::F32] {
+                let params = FluidParams {
+                    precision,
+                    ..Default::default()
+                };
+                let mut fl = Fluid::new(size, &params, 0.05, true, InitialFlow::Couette);
+                let ff = fl.force_field_mut().unwrap();
+                for i in 0..n {
+                    ff.fx[i] = 1e-4 * (i % 7) as f64;
+                    ff.fy[i] = 3e-5 * (i % 3) as f64;
+                    ff.fz[i] = -2e-4 * (i % 5) as f64;
+                }
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                for _ in 0..3 {
+                    let mut u = vec![[7.0; 3]; n];
+                    pool.install(|| fl.step_with_velocity(&rows, &mut u));
+                    for (i, ui) in u.iter().enumerate() {
+                        let want = if rows[i / nx] {
+                            fl.velocity(i)
+                        } else {
+                            [7.0; 3]
+                        };
+                        assert!(
+                            want == *ui,
+                            "{size:?} {threads} threads {precision:?} node {i}: {ui:?} vs {want:?}"
+                        );
                     }
                 }
             }

@@ -455,6 +455,198 @@ fn advise_huge_pages(addr: usize, len: usize) {
     }
 }
 
+/// A lattice's storage as a raw pointer (at fluid layer −1, array 0) with its shape: lets the
+/// velocity of finished planes be read while a sweep still writes others.
+#[derive(Clone, Copy)]
+struct Geom<T> {
+    base: *const T,
+    nx: usize,
+    ny: usize,
+    stride: usize,
+}
+unsafe impl<T> Send for Geom<T> {}
+unsafe impl<T> Sync for Geom<T> {}
+
+/// ρ and momentum Σ f c of the nx nodes of row (j, k) (fluid coordinates) in the given layout,
+/// into `m` as four runs of nx (ρ, then the x, y and z momentum), summed over q in the order of
+/// [`Lattice::node`]: the same bits as from `node`, without a per-node index computation. One
+/// contiguous pass per population over the row (two pieces where the swapped layout wraps in
+/// x), adding into the sums, which stay in L1: plain loops over slices that vectorise
+/// (eight-node register blocks compiled to scalar code with spills).
+///
+/// # Safety
+/// `g` describes a live lattice, `j < ny`, `k < nz`, and no thread writes the row's streams
+/// meanwhile (array q at row (j, k + 1) unswapped; array opp(q) at row (j − c_y, k + 1 − c_z)
+/// swapped).
+unsafe fn moments_row<T: Real>(g: Geom<T>, j: usize, k: usize, swapped: bool, m: &mut [f64]) {
+    let (nx, ny) = (g.nx, g.ny);
+    assert!(
+        m.len() == 4 * nx,
+        "moments_row: four sums per node of a row"
+    );
+    m.fill(0.0);
+    let (rho, rest) = m.split_at_mut(nx);
+    let (jx, rest) = rest.split_at_mut(nx);
+    let (jy, jz) = rest.split_at_mut(nx);
+    let kk = k + 1;
+    // Population q of the row and the shift sx of its layout: node i reads f_q at
+    // row[(i − sx) mod nx].
+    let stream = |q: usize| -> (&[T], isize) {
+        let c = C[q];
+        let (start, sx) = if swapped {
+            // f_q of node x sits in array opp(q) at x − c_q.
+            let jj = wrap(j as isize - c[1] as isize, ny);
+            let kq = (kk as isize - c[2] as isize) as usize;
+            (OPP[q] * g.stride + nx * (jj + ny * kq), c[0] as isize)
+        } else {
+            (q * g.stride + nx * (j + ny * kk), 0)
+        };
+        // SAFETY: the caller's contract: the row is inside the lattice and not being written.
+        let row: &[T] = unsafe { std::slice::from_raw_parts(g.base.add(start), nx) };
+        #[cfg(target_arch = "x86_64")]
+        for b in (0..nx * std::mem::size_of::<T>()).step_by(64) {
+            // The same stream's next row, which the next row's call reads.
+            // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    (row.as_ptr() as *const i8).wrapping_add(nx * std::mem::size_of::<T>() + b),
+                );
+            }
+        }
+        (row, sx)
+    };
+    // The (nodes, stored values) pieces of a row with shift sx: one, or two where it wraps.
+    let pieces = |sx: isize| match sx {
+        1 => [(1..nx, 0..nx - 1), (0..1, nx - 1..nx)],
+        -1 => [(0..nx - 1, 1..nx), (nx - 1..nx, 0..1)],
+        _ => [(0..nx, 0..nx), (0..0, 0..0)],
+    };
+    // Unrolled over q, so that c_q is a constant and each sum only adds or subtracts.
+    macro_rules! acc {
+        ($($q:literal)*) => {$({
+            let (row, sx) = stream($q);
+            for (d, s) in pieces(sx) {
+                stream_moments::<T, { C[$q][0] }, { C[$q][1] }, { C[$q][2] }>(
+                    [&mut rho[d.clone()], &mut jx[d.clone()], &mut jy[d.clone()], &mut jz[d]],
+                    &row[s],
+                    shift::<T>($q),
+                );
+            }
+        })*};
+    }
+    acc!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
+}
+
+/// u = (Σ f c + F/2)/ρ from the moments `m` of a row (the runs of [`moments_row`]) whose
+/// first node has canonical index `at`: the arithmetic of [`crate::fluid::Fluid::velocity`].
+fn velocity_of_moments(m: &[f64], force: &ForceIn<'_>, at: usize, u: &mut [[f64; 3]]) {
+    let (nx, b) = (u.len(), force.body);
+    let (rho, rest) = m.split_at(nx);
+    let (mx, rest) = rest.split_at(nx);
+    let (my, mz) = rest.split_at(nx);
+    let u_of = |i: usize, f: [f64; 3]| {
+        [
+            (mx[i] + 0.5 * f[0]) / rho[i],
+            (my[i] + 0.5 * f[1]) / rho[i],
+            (mz[i] + 0.5 * f[2]) / rho[i],
+        ]
+    };
+    match force.field {
+        Some((fx, fy, fz)) => {
+            let r = at..at + nx;
+            let (x, y, z) = (&fx[r.clone()], &fy[r.clone()], &fz[r]);
+            for i in 0..nx {
+                u[i] = u_of(i, [b[0] + x[i], b[1] + y[i], b[2] + z[i]]);
+            }
+        }
+        None => {
+            for (i, ui) in u.iter_mut().enumerate() {
+                *ui = u_of(i, b);
+            }
+        }
+    }
+}
+
+/// Where a step leaves the velocity u = (Σ f c + F/2)/ρ of the streamed populations (step 4 of
+/// the coupled step): at the nodes of every row r = j + ny·k with `rows[r]`, canonical node
+/// index; the other nodes of `u` are left as they are.
+pub(crate) struct VelocityOut<'a> {
+    /// Rows to fill, r = j + ny·k.
+    pub rows: &'a [bool],
+    /// Velocity of every node.
+    pub u: &'a mut [[f64; 3]],
+}
+
+/// A [`VelocityOut`] shared by the tasks of one step (each writes the rows of its own planes).
+#[derive(Clone, Copy)]
+struct Sink<'a> {
+    rows: &'a [bool],
+    u: SharedPtr<[f64; 3]>,
+}
+
+/// The velocity of the flagged rows of plane k into the sink (`m`: 4·nx values of work space).
+///
+/// # Safety
+/// As [`moments_row`] for every flagged row of plane k, and no other thread writes plane k of
+/// the sink meanwhile.
+unsafe fn velocity_plane<T: Real>(
+    g: Geom<T>,
+    k: usize,
+    swapped: bool,
+    force: &ForceIn<'_>,
+    sink: Sink<'_>,
+    m: &mut [f64],
+) {
+    let (nx, ny) = (g.nx, g.ny);
+    for j in 0..ny {
+        let r = j + ny * k;
+        if sink.rows[r] {
+            let at = nx * r;
+            // SAFETY: the caller's contract; the sink holds every node (checked in `step`).
+            unsafe {
+                moments_row(g, j, k, swapped, m);
+                let u = std::slice::from_raw_parts_mut(sink.u.0.add(at), nx);
+                velocity_of_moments(m, force, at, u);
+            }
+        }
+    }
+}
+
+/// Runs `sweep(k)` for every plane k in parallel. With `vel`, consecutive planes go to one task
+/// in runs of planes, and a task calls `vel(k − 1)` once it has swept plane k if plane k − 2 is
+/// its own too: the streamed populations of plane k − 1 come from planes k − 2..=k, so they are
+/// then all written, and mostly still in cache. Returns the planes left (each run's first and
+/// last), whose velocity needs a plane of another run or a wall's bounce-back, for after the
+/// walls.
+fn drive(
+    nz: usize,
+    sweep: impl Fn(usize) + Send + Sync,
+    vel: Option<&(dyn Fn(usize) + Sync)>,
+) -> Vec<usize> {
+    let Some(vel) = vel else {
+        (0..nz).into_par_iter().for_each(sweep);
+        return Vec::new();
+    };
+    // A few runs per thread let rayon balance a busy machine; each leaves its two edge planes
+    // to a pass over memory. (How the planes are cut changes no result.)
+    let runs = (4 * rayon::current_num_threads()).min(nz / 8).max(1);
+    let bound = |c: usize| c * nz / runs;
+    (0..runs).into_par_iter().for_each(|c| {
+        let (k0, k1) = (bound(c), bound(c + 1));
+        for k in k0..k1 {
+            sweep(k);
+            if k >= k0 + 2 {
+                vel(k - 1);
+            }
+        }
+    });
+    let mut left: Vec<usize> = (0..runs)
+        .flat_map(|c| [bound(c), bound(c + 1) - 1])
+        .collect();
+    left.dedup();
+    left
+}
+
 /// A raw pointer that may be shared by the rayon workers of one sweep (see the module doc for why
 /// the accesses of different nodes never overlap).
 #[derive(Clone, Copy)]
@@ -568,84 +760,72 @@ impl<T: Real> Lattice<T> {
         f
     }
 
-    /// ρ and momentum Σ f c of the nx nodes of row (j, k) (fluid coordinates) in the given
-    /// layout, into `m` as four runs of nx (ρ, then the x, y and z momentum), summed over q in
-    /// the order of [`Lattice::node`]: the same bits as from `node`, without a per-node index
-    /// computation. One contiguous pass per population over the row (two pieces where the
-    /// swapped layout wraps in x), adding into the sums, which stay in L1: plain loops over
-    /// slices that vectorise (the earlier eight-node register blocks compiled to scalar code
-    /// with spills).
-    pub fn row_moments(&self, j: usize, k: usize, swapped: bool, m: &mut [f64]) {
-        let (nx, ny) = (self.nx, self.ny);
-        assert!(
-            m.len() == 4 * nx,
-            "row_moments: four sums per node of a row"
-        );
-        m.fill(0.0);
-        let (rho, rest) = m.split_at_mut(nx);
-        let (jx, rest) = rest.split_at_mut(nx);
-        let (jy, jz) = rest.split_at_mut(nx);
-        let kk = k + 1;
-        let buf = &self.buf[..];
-        // Population q of the row and the shift sx of its layout: node i reads f_q at
-        // row[(i − sx) mod nx].
-        let stream = |q: usize| -> (&[T], isize) {
-            let c = C[q];
-            let (start, sx) = if swapped {
-                // f_q of node x sits in array opp(q) at x − c_q.
-                let jj = wrap(j as isize - c[1] as isize, ny);
-                let kq = (kk as isize - c[2] as isize) as usize;
-                (
-                    self.off + OPP[q] * self.stride + nx * (jj + ny * kq),
-                    c[0] as isize,
-                )
-            } else {
-                (self.off + q * self.stride + nx * (j + ny * kk), 0)
-            };
-            let row = &buf[start..start + nx];
-            #[cfg(target_arch = "x86_64")]
-            for b in (0..nx * std::mem::size_of::<T>()).step_by(64) {
-                // The same stream's next row, which the next row's call reads.
-                // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
-                unsafe {
-                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                        (row.as_ptr() as *const i8).wrapping_add(nx * std::mem::size_of::<T>() + b),
-                    );
-                }
-            }
-            (row, sx)
-        };
-        // The (nodes, stored values) pieces of a row with shift sx: one, or two where it wraps.
-        let pieces = |sx: isize| match sx {
-            1 => [(1..nx, 0..nx - 1), (0..1, nx - 1..nx)],
-            -1 => [(0..nx - 1, 1..nx), (nx - 1..nx, 0..1)],
-            _ => [(0..nx, 0..nx), (0..0, 0..0)],
-        };
-        // Unrolled over q, so that c_q is a constant and each sum only adds or subtracts.
-        macro_rules! acc {
-            ($($q:literal)*) => {$({
-                let (row, sx) = stream($q);
-                for (d, s) in pieces(sx) {
-                    stream_moments::<T, { C[$q][0] }, { C[$q][1] }, { C[$q][2] }>(
-                        [&mut rho[d.clone()], &mut jx[d.clone()], &mut jy[d.clone()], &mut jz[d]],
-                        &row[s],
-                        shift::<T>($q),
-                    );
-                }
-            })*};
+    /// The storage as a raw pointer with its shape.
+    fn geom(&self) -> Geom<T> {
+        Geom {
+            base: self.buf[self.off..].as_ptr(),
+            nx: self.nx,
+            ny: self.ny,
+            stride: self.stride,
         }
-        acc!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
+    }
+
+    /// One step: the sweep, the walls ([`Lattice::walls`], whose momentum exchange it returns)
+    /// and, with `out`, the velocity of the streamed populations: [`crate::fluid::Fluid::velocity`]
+    /// after the step, the same bits. Most planes' velocity is taken inside the sweep,
+    /// right after their last neighbour plane is swept, while the populations are in cache; the
+    /// chunks' edge planes after the walls.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        swapped: bool,
+        trt: bool,
+        k: &Coefs,
+        force: ForceIn<'_>,
+        u_wall: f64,
+        out: Option<VelocityOut<'_>>,
+    ) -> (f64, f64) {
+        let (nx, ny, nz) = (self.nx, self.ny, self.nz);
+        let sink = out.map(|o| {
+            assert!(
+                o.u.len() == nx * ny * nz && o.rows.len() == ny * nz,
+                "step: the velocity needs a value per node and a flag per row"
+            );
+            Sink {
+                rows: o.rows,
+                u: SharedPtr(o.u.as_mut_ptr()),
+            }
+        });
+        let left = self.sweep(swapped, trt, k, force, sink);
+        let mom = self.walls(!swapped, u_wall);
+        if let Some(sink) = sink {
+            let g = self.geom();
+            left.into_par_iter().for_each(|p| {
+                let mut m = vec![0.0; 4 * nx];
+                // SAFETY: the sweep is over; the planes left are distinct.
+                unsafe { velocity_plane(g, p, !swapped, &force, sink, &mut m) }
+            });
+        }
+        mom
     }
 
     /// One sweep (collide + stream) without walls; `swapped` is the layout on entry (odd step).
-    pub fn sweep(&mut self, swapped: bool, trt: bool, k: &Coefs, force: ForceIn<'_>) {
+    /// With a sink, the velocity of the planes it can finish (see [`drive`]); returns the rest.
+    fn sweep(
+        &mut self,
+        swapped: bool,
+        trt: bool,
+        k: &Coefs,
+        force: ForceIn<'_>,
+        sink: Option<Sink<'_>>,
+    ) -> Vec<usize> {
         let forced = force.field.is_some() || force.body != [0.0; 3];
         macro_rules! go {
             ($f:expr, $fi:expr, $t:expr) => {
                 if swapped {
-                    self.sweep_odd::<$f, $fi, $t>(k, force)
+                    self.sweep_odd::<$f, $fi, $t>(k, force, sink)
                 } else {
-                    self.sweep_even::<$f, $fi, $t>(k, force)
+                    self.sweep_even::<$f, $fi, $t>(k, force, sink)
                 }
             };
         }
@@ -657,6 +837,31 @@ impl<T: Real> Lattice<T> {
             (true, true, false) => go!(true, true, false),
             (true, true, true) => go!(true, true, true),
         }
+    }
+
+    /// The velocity task of [`drive`] for a sweep whose storage starts at `base`, leaving the
+    /// layout `swapped`.
+    fn velocity_task<'a>(
+        &self,
+        base: *const T,
+        swapped: bool,
+        force: ForceIn<'a>,
+        sink: Option<Sink<'a>>,
+    ) -> Option<impl Fn(usize) + Sync + 'a> {
+        let g = Geom {
+            base,
+            nx: self.nx,
+            ny: self.ny,
+            stride: self.stride,
+        };
+        sink.map(move |s| {
+            move |p: usize| {
+                let mut m = vec![0.0; 4 * g.nx];
+                // SAFETY: `drive` calls this for a plane whose source planes are swept and
+                // that no other task writes (see its doc), each plane once.
+                unsafe { velocity_plane(g, p, swapped, &force, s, &mut m) }
+            }
+        })
     }
 
     fn field_ptrs(force: &ForceIn<'_>, at: usize) -> [*const f64; 3] {
@@ -671,11 +876,12 @@ impl<T: Real> Lattice<T> {
         &mut self,
         k: &Coefs,
         force: ForceIn<'_>,
-    ) {
+        sink: Option<Sink<'_>>,
+    ) -> Vec<usize> {
         let (nx, ny, nz, stride) = (self.nx, self.ny, self.nz, self.stride);
         let base = SharedPtr(unsafe { self.buf.as_mut_ptr().add(self.off) });
         let body = force.body;
-        (0..nz).into_par_iter().for_each(move |kz| {
+        let plane = move |kz: usize| {
             let base = base;
             for j in 0..ny {
                 let row = nx * (j + ny * (kz + 1));
@@ -708,18 +914,25 @@ impl<T: Real> Lattice<T> {
                     run!(1);
                 }
             }
-        });
+        };
+        let vel = self.velocity_task(base.0, true, force, sink);
+        drive(
+            nz,
+            plane,
+            vel.as_ref().map(|v| v as &(dyn Fn(usize) + Sync)),
+        )
     }
 
     fn sweep_odd<const FORCE: bool, const FIELD: bool, const TRT: bool>(
         &mut self,
         k: &Coefs,
         force: ForceIn<'_>,
-    ) {
+        sink: Option<Sink<'_>>,
+    ) -> Vec<usize> {
         let (nx, ny, nz, stride) = (self.nx, self.ny, self.nz, self.stride);
         let base = SharedPtr(unsafe { self.buf.as_mut_ptr().add(self.off) });
         let body = force.body;
-        (0..nz).into_par_iter().for_each(move |kz| {
+        let plane = move |kz: usize| {
             let base = base;
             let kk = kz + 1;
             for j in 0..ny {
@@ -794,7 +1007,13 @@ impl<T: Real> Lattice<T> {
                     }
                 }
             }
-        });
+        };
+        let vel = self.velocity_task(base.0, false, force, sink);
+        drive(
+            nz,
+            plane,
+            vel.as_ref().map(|v| v as &(dyn Fn(usize) + Sync)),
+        )
     }
 
     /// Half-way bounce-back at both walls after a sweep; `swapped_after` is the layout the sweep

@@ -22,7 +22,7 @@ mod kernel;
 
 pub mod bench;
 
-use kernel::{Coefs, ForceIn, Lattice};
+use kernel::{Coefs, ForceIn, Lattice, VelocityOut};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -309,20 +309,28 @@ impl Fluid {
     /// One time step: the fused collision (with the Guo source of force field + body force) and
     /// streaming, then the walls. Updates [`Fluid::wall_stress`].
     pub fn step(&mut self) {
+        self.advance(None);
+    }
+
+    /// [`Fluid::step`], leaving the velocity u = (Σ f c + F/2)/ρ of the streamed populations —
+    /// [`Fluid::velocity`] after the step, the same bits — in `u` at the nodes of every row
+    /// r = j + ny·k with `rows[r]` (the other nodes are left as they are). It costs far less than
+    /// reading the populations again afterwards: most rows are taken inside the sweep, while
+    /// their populations are in cache.
+    ///
+    /// # Panics
+    /// If `rows` does not hold ny·nz flags or `u` a value per node.
+    pub fn step_with_velocity(&mut self, rows: &[bool], u: &mut [[f64; 3]]) {
+        self.advance(Some(VelocityOut { rows, u }));
+    }
+
+    fn advance(&mut self, out: Option<VelocityOut<'_>>) {
         let (k, trt) = self.coefs();
         let swapped = self.steps % 2 == 1;
-        let force = ForceIn {
-            field: self
-                .force
-                .as_ref()
-                .map(|f| (&f.fx[..], &f.fy[..], &f.fz[..])),
-            body: self.params.body_force,
-        };
+        let force = force_in(&self.force, self.params.body_force);
         let u = self.wall_speed;
-        let (bottom, top) = with_lat!(&mut self.store, lat => {
-            lat.sweep(swapped, trt, &k, force);
-            lat.walls(!swapped, u)
-        });
+        let (bottom, top) =
+            with_lat!(&mut self.store, lat => lat.step(swapped, trt, &k, force, u, out));
         let area = (self.size[0] * self.size[1]) as f64;
         self.wall_stress = (bottom - top) / (2.0 * area);
         self.steps += 1;
@@ -435,41 +443,6 @@ impl Fluid {
     /// Velocity u = (Σ f c + F/2)/ρ of node `idx`, F = force field + body force.
     pub fn velocity(&self, idx: usize) -> [f64; 3] {
         self.moments(idx).1
-    }
-
-    /// The velocity of [`Fluid::velocity`] (the same bits) at the nx nodes of row (j, k), with
-    /// `scratch` of 4·nx values: the immersed-boundary interpolation reads it row by row.
-    pub fn velocity_row(&self, j: usize, k: usize, scratch: &mut [f64], u: &mut [[f64; 3]]) {
-        let s = self.swapped();
-        with_lat!(&self.store, lat => lat.row_moments(j, k, s, scratch));
-        let (nx, b) = (self.size[0], self.params.body_force);
-        let at = nx * (j + self.size[1] * k);
-        let (rho, rest) = scratch.split_at(nx);
-        let (mx, rest) = rest.split_at(nx);
-        let (my, mz) = rest.split_at(nx);
-        let u = &mut u[..nx];
-        // The arithmetic of `force_at` and `moments`, with the field's row sliced once.
-        let u_of = |i: usize, f: [f64; 3]| {
-            [
-                (mx[i] + 0.5 * f[0]) / rho[i],
-                (my[i] + 0.5 * f[1]) / rho[i],
-                (mz[i] + 0.5 * f[2]) / rho[i],
-            ]
-        };
-        match &self.force {
-            Some(f) => {
-                let r = at..at + nx;
-                let (x, y, z) = (&f.fx[r.clone()], &f.fy[r.clone()], &f.fz[r]);
-                for i in 0..nx {
-                    u[i] = u_of(i, [b[0] + x[i], b[1] + y[i], b[2] + z[i]]);
-                }
-            }
-            None => {
-                for (i, ui) in u.iter_mut().enumerate() {
-                    *ui = u_of(i, b);
-                }
-            }
-        }
     }
 
     /// ρ and u of every node (slices of length nx·ny·nz, canonical index), in parallel.
@@ -619,6 +592,14 @@ impl Fluid {
             Precision::F64 => 304.0,
             Precision::F32 => 152.0,
         }
+    }
+}
+
+/// The force of the Guo source and of the velocity: the field (if any) + the body force.
+fn force_in(field: &Option<ForceField>, body: [f64; 3]) -> ForceIn<'_> {
+    ForceIn {
+        field: field.as_ref().map(|f| (&f.fx[..], &f.fy[..], &f.fz[..])),
+        body,
     }
 }
 

@@ -168,17 +168,18 @@ impl World {
             );
             lap.add(self.timers.as_mut().map(|t| &mut t.spread));
         }
-        // (3) collide with the force and stream, walls included
-        fluid.step();
+        // (3) collide with the force and stream, walls included, and (4) the velocity with the
+        // half-force correction where the vertices will read it (taken during the sweep)
+        if self.cells.is_some() {
+            let (rows, u) = self.coupler.velocity_out(fluid.nodes());
+            fluid.step_with_velocity(rows, u);
+        } else {
+            fluid.step();
+        }
         lap.add(self.timers.as_mut().map(|t| &mut t.fluid));
         if let Some(c) = self.cells.as_mut() {
-            // (4, 5) velocity with the half-force correction, interpolated to the vertices
-            let f: &Fluid = fluid;
-            let row = |r: usize, m: &mut [f64], u: &mut [[f64; 3]]| {
-                f.velocity_row(r % size[1], r / size[1], m, u)
-            };
-            self.coupler
-                .interpolate(self.kernel, size, &c.x, row, &mut c.u);
+            // (5) the velocity interpolated to the vertices
+            self.coupler.interpolate(self.kernel, size, &c.x, &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
             c.x.par_iter_mut()
