@@ -481,10 +481,12 @@ impl Coupler {
             let first = starts[s0];
             let mine = &order[first..first + dst.len()];
             for (k, &v) in mine.iter().enumerate() {
-                // The velocity is mostly in memory (written by the fluid's sweep): ask for the
-                // rows of the vertex PREFETCH places ahead.
+                // The velocity is mostly in memory (written by the fluid's sweep): for φ2 ask
+                // for the rows of the vertex PREFETCH places ahead (bench ibm: 17 → 12–14 ms).
+                // Wider kernels' neighbouring vertices share most of their rows, and there the
+                // prefetches measured no gain.
                 #[cfg(target_arch = "x86_64")]
-                if let Some(&w) = mine.get(k + PREFETCH) {
+                if let Some(&w) = mine.get(k + PREFETCH).filter(|_| N == 2) {
                     let at = corner(&positions[w as usize]);
                     for c in 0..N {
                         for b in 0..N {
@@ -673,13 +675,13 @@ mod tests {
         }
     }
 
-    /// The velocity a step leaves behind (most planes taken inside the sweep, the chunks' edge
+    /// The velocity a step leaves behind (most planes taken inside the sweep, the runs' edge
     /// planes and the wall planes after it) is `Fluid::velocity` after the step, bit for bit,
     /// in both layouts, both precisions and for any thread count, on the flagged rows only.
     #[test]
     fn step_velocity_matches_nodes() {
         use crate::fluid::{Fluid, FluidParams, InitialFlow, Precision};
-        // nz = 40 gives several chunks of planes with 2 or more threads; nz = 3 one chunk
+        // nz = 40 gives several runs of planes with 2 or more threads; nz = 3 one run
         // with no plane inside it.
         for (size, threads) in [
             ([9, 6, 40], 2),

@@ -774,7 +774,7 @@ impl<T: Real> Lattice<T> {
     /// and, with `out`, the velocity of the streamed populations: [`crate::fluid::Fluid::velocity`]
     /// after the step, the same bits. Most planes' velocity is taken inside the sweep,
     /// right after their last neighbour plane is swept, while the populations are in cache; the
-    /// chunks' edge planes after the walls.
+    /// runs' edge planes after the walls (see [`drive`]).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
