@@ -615,7 +615,7 @@ unsafe fn velocity_plane<T: Real>(
 /// Runs `sweep(k)` for every plane k in parallel. With `vel`, consecutive planes go to one task
 /// in runs of planes, and a task calls `vel(k − 1)` once it has swept plane k if plane k − 2 is
 /// its own too: the streamed populations of plane k − 1 come from planes k − 2..=k, so they are
-/// then all written, and mostly still in cache. Returns the planes left (each run's first and
+/// then all written, and recently touched. Returns the planes left (each run's first and
 /// last), whose velocity needs a plane of another run or a wall's bounce-back, for after the
 /// walls.
 fn drive(
@@ -773,8 +773,8 @@ impl<T: Real> Lattice<T> {
     /// One step: the sweep, the walls ([`Lattice::walls`], whose momentum exchange it returns)
     /// and, with `out`, the velocity of the streamed populations: [`crate::fluid::Fluid::velocity`]
     /// after the step, the same bits. Most planes' velocity is taken inside the sweep,
-    /// right after their last neighbour plane is swept, while the populations are in cache; the
-    /// runs' edge planes after the walls (see [`drive`]).
+    /// right after their last neighbour plane is swept; the runs' edge planes after the walls
+    /// (see [`drive`]).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,

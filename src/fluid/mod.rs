@@ -314,9 +314,9 @@ impl Fluid {
 
     /// [`Fluid::step`], leaving the velocity u = (Σ f c + F/2)/ρ of the streamed populations —
     /// [`Fluid::velocity`] after the step, the same bits — in `u` at the nodes of every row
-    /// r = j + ny·k with `rows[r]` (the other nodes are left as they are). It costs far less than
-    /// reading the populations again afterwards: most rows are taken inside the sweep, while
-    /// their populations are in cache.
+    /// r = j + ny·k with `rows[r]` (the other nodes are left as they are). Most rows are taken
+    /// inside the sweep, right after their neighbour planes, to read populations that were just
+    /// touched; on the paper's box that saves less than hoped (README, Performance).
     ///
     /// # Panics
     /// If `rows` does not hold ny·nz flags or `u` a value per node.
