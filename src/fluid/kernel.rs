@@ -584,7 +584,12 @@ struct Sink<'a> {
     u: SharedPtr<[f64; 3]>,
 }
 
-/// The velocity of the flagged rows of plane k into the sink (`m`: 4·nx values of work space).
+thread_local! {
+    /// Per thread: the sums of [`velocity_plane`], 4·nx values.
+    static MOMENTS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The velocity of the flagged rows of plane k into the sink.
 ///
 /// # Safety
 /// As [`moments_row`] for every flagged row of plane k, and no other thread writes plane k of
@@ -595,21 +600,23 @@ unsafe fn velocity_plane<T: Real>(
     swapped: bool,
     force: &ForceIn<'_>,
     sink: Sink<'_>,
-    m: &mut [f64],
 ) {
     let (nx, ny) = (g.nx, g.ny);
-    for j in 0..ny {
-        let r = j + ny * k;
-        if sink.rows[r] {
-            let at = nx * r;
-            // SAFETY: the caller's contract; the sink holds every node (checked in `step`).
-            unsafe {
-                moments_row(g, j, k, swapped, m);
-                let u = std::slice::from_raw_parts_mut(sink.u.0.add(at), nx);
-                velocity_of_moments(m, force, at, u);
+    MOMENTS.with_borrow_mut(|m| {
+        m.resize(4 * nx, 0.0);
+        for j in 0..ny {
+            let r = j + ny * k;
+            if sink.rows[r] {
+                let at = nx * r;
+                // SAFETY: the caller's contract; the sink holds every node (checked in `step`).
+                unsafe {
+                    moments_row(g, j, k, swapped, m);
+                    let u = std::slice::from_raw_parts_mut(sink.u.0.add(at), nx);
+                    velocity_of_moments(m, force, at, u);
+                }
             }
         }
-    }
+    });
 }
 
 /// Runs `sweep(k)` for every plane k in parallel. With `vel`, consecutive planes go to one task
@@ -801,9 +808,8 @@ impl<T: Real> Lattice<T> {
         if let Some(sink) = sink {
             let g = self.geom();
             left.into_par_iter().for_each(|p| {
-                let mut m = vec![0.0; 4 * nx];
                 // SAFETY: the sweep is over; the planes left are distinct.
-                unsafe { velocity_plane(g, p, !swapped, &force, sink, &mut m) }
+                unsafe { velocity_plane(g, p, !swapped, &force, sink) }
             });
         }
         mom
@@ -856,10 +862,9 @@ impl<T: Real> Lattice<T> {
         };
         sink.map(move |s| {
             move |p: usize| {
-                let mut m = vec![0.0; 4 * g.nx];
                 // SAFETY: `drive` calls this for a plane whose source planes are swept and
                 // that no other task writes (see its doc), each plane once.
-                unsafe { velocity_plane(g, p, swapped, &force, s, &mut m) }
+                unsafe { velocity_plane(g, p, swapped, &force, s) }
             }
         })
     }
