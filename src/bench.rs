@@ -488,9 +488,10 @@ pub fn ibm(
     let ms = main.spread_ms + main.velocity_ms + main.interpolate_ms;
     let nodes = plan.nodes() as f64;
     let mlups = nodes / (ms * 1e3);
-    // Per node: the spreading writes 3 force values; the velocity, as a pass of its own, would
-    // read 19 populations and the 3 force values (populations in the fluid's precision, force
-    // in f64); taken inside the sweep, part of it comes from cache.
+    // Per node: the spreading writes 3 force values; the velocity reads 19 populations and the
+    // 3 force values (populations in the fluid's precision, force in f64). Taken inside the
+    // sweep it still reads them mostly from memory (README, Performance); the u it writes is
+    // not counted.
     let population = crate::fluid::Fluid::bytes_per_update_of(plan.fluid.precision) / 38.0;
     let bytes = 19.0 * population + 6.0 * 8.0;
     let roofline =

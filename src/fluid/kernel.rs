@@ -767,10 +767,11 @@ impl<T: Real> Lattice<T> {
         f
     }
 
-    /// The storage as a raw pointer with its shape.
-    fn geom(&self) -> Geom<T> {
+    /// The storage's shape with `base`, a pointer to it at fluid layer −1, array 0 (a sweep
+    /// passes the one it writes through).
+    fn geom(&self, base: *const T) -> Geom<T> {
         Geom {
-            base: self.buf[self.off..].as_ptr(),
+            base,
             nx: self.nx,
             ny: self.ny,
             stride: self.stride,
@@ -806,7 +807,7 @@ impl<T: Real> Lattice<T> {
         let left = self.sweep(swapped, trt, k, force, sink);
         let mom = self.walls(!swapped, u_wall);
         if let Some(sink) = sink {
-            let g = self.geom();
+            let g = self.geom(self.buf[self.off..].as_ptr());
             left.into_par_iter().for_each(|p| {
                 // SAFETY: the sweep is over; the planes left are distinct.
                 unsafe { velocity_plane(g, p, !swapped, &force, sink) }
@@ -845,28 +846,30 @@ impl<T: Real> Lattice<T> {
         }
     }
 
-    /// The velocity task of [`drive`] for a sweep whose storage starts at `base`, leaving the
-    /// layout `swapped`.
-    fn velocity_task<'a>(
+    /// Sweeps every plane with `plane` through [`drive`], with the velocity of the planes it
+    /// can finish when there is a sink; the storage starts at `base` and the sweep leaves the
+    /// layout `swapped`. Returns the planes left.
+    fn drive_planes(
         &self,
+        plane: impl Fn(usize) + Send + Sync,
         base: *const T,
         swapped: bool,
-        force: ForceIn<'a>,
-        sink: Option<Sink<'a>>,
-    ) -> Option<impl Fn(usize) + Sync + 'a> {
-        let g = Geom {
-            base,
-            nx: self.nx,
-            ny: self.ny,
-            stride: self.stride,
-        };
-        sink.map(move |s| {
+        force: ForceIn<'_>,
+        sink: Option<Sink<'_>>,
+    ) -> Vec<usize> {
+        let g = self.geom(base);
+        let vel = sink.map(|s| {
             move |p: usize| {
                 // SAFETY: `drive` calls this for a plane whose source planes are swept and
                 // that no other task writes (see its doc), each plane once.
                 unsafe { velocity_plane(g, p, swapped, &force, s) }
             }
-        })
+        });
+        drive(
+            self.nz,
+            plane,
+            vel.as_ref().map(|v| v as &(dyn Fn(usize) + Sync)),
+        )
     }
 
     fn field_ptrs(force: &ForceIn<'_>, at: usize) -> [*const f64; 3] {
@@ -883,7 +886,7 @@ impl<T: Real> Lattice<T> {
         force: ForceIn<'_>,
         sink: Option<Sink<'_>>,
     ) -> Vec<usize> {
-        let (nx, ny, nz, stride) = (self.nx, self.ny, self.nz, self.stride);
+        let (nx, ny, stride) = (self.nx, self.ny, self.stride);
         let base = SharedPtr(unsafe { self.buf.as_mut_ptr().add(self.off) });
         let body = force.body;
         let plane = move |kz: usize| {
@@ -920,12 +923,7 @@ impl<T: Real> Lattice<T> {
                 }
             }
         };
-        let vel = self.velocity_task(base.0, true, force, sink);
-        drive(
-            nz,
-            plane,
-            vel.as_ref().map(|v| v as &(dyn Fn(usize) + Sync)),
-        )
+        self.drive_planes(plane, base.0, true, force, sink)
     }
 
     fn sweep_odd<const FORCE: bool, const FIELD: bool, const TRT: bool>(
@@ -934,7 +932,7 @@ impl<T: Real> Lattice<T> {
         force: ForceIn<'_>,
         sink: Option<Sink<'_>>,
     ) -> Vec<usize> {
-        let (nx, ny, nz, stride) = (self.nx, self.ny, self.nz, self.stride);
+        let (nx, ny, stride) = (self.nx, self.ny, self.stride);
         let base = SharedPtr(unsafe { self.buf.as_mut_ptr().add(self.off) });
         let body = force.body;
         let plane = move |kz: usize| {
@@ -1013,12 +1011,7 @@ impl<T: Real> Lattice<T> {
                 }
             }
         };
-        let vel = self.velocity_task(base.0, false, force, sink);
-        drive(
-            nz,
-            plane,
-            vel.as_ref().map(|v| v as &(dyn Fn(usize) + Sync)),
-        )
+        self.drive_planes(plane, base.0, false, force, sink)
     }
 
     /// Half-way bounce-back at both walls after a sweep; `swapped_after` is the layout the sweep
