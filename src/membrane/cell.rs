@@ -26,12 +26,15 @@ use super::bending::{
 };
 use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
+use super::real::Real;
 use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
 use super::skalak::SkalakParams;
 use super::volume::VolumeParams;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
+
+mod four;
 
 /// Which in-plane shear law a cell uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -755,29 +758,17 @@ impl CellModel {
             let (g11, g12, g22) = (&g11[r.clone()], &g12[r.clone()], &g22[r.clone()]);
             for j in 0..n {
                 let (g11, g12, g22) = (g11[j], g12[j], g22[j]);
-                let (mut c11, mut c12, mut c22) = (0.0, 0.0, 0.0);
-                let (mut y1, mut y2) = (-p6, -p6);
+                let mut c = [0.0; 3];
+                let mut y = [-p6, -p6];
                 if SHEAR {
                     let tr = [m00[j], m01[j], m11[j], a0[j]];
                     let (w, h00, h01, h11) = triangle_stress(law, &tr, g11, g12, g22);
                     en[j] = w;
-                    (c11, c12, c22) = (h00, h01, h11);
+                    c = [h00, h01, h11];
                 }
-                if AREA {
-                    let h = ht * rn[j];
-                    c11 = fma(-h, g22, c11);
-                    c12 = fma(h, g12, c12);
-                    c22 = fma(-h, g11, c22);
-                }
-                if BEND {
-                    let (q01, q02, q12) = (qe[0][j], qe[1][j], qe[2][j]);
-                    let (h1, h2) = (g11 - g12, g22 - g12);
-                    let b1 = fma(q02, g22, -fma(q01, g12, q12 * h2));
-                    let b2 = fma(q01, g11, -fma(q02, g12, q12 * h1));
-                    let r2 = rn[j] * rn[j];
-                    y1 = fma(b1, r2, y1);
-                    y2 = fma(b2, r2, y2);
-                }
+                let qs = [qe[0][j], qe[1][j], qe[2][j]];
+                area_bend_terms([AREA, BEND], [g11, g12, g22], rn[j], ht, qs, &mut c, &mut y);
+                let ([c11, c12, c22], [y1, y2]) = (c, y);
                 co[0][j] = c11;
                 co[1][j] = c12;
                 co[2][j] = c22;
@@ -1020,6 +1011,20 @@ fn atan2_inv4(
     (th, _mm256_mul_pd(rs, dq))
 }
 
+/// `wrap_angle` on four lanes (selects as blends): the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn wrap4(d: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    use std::f64::consts::PI;
+    let c = |v: f64| _mm256_set1_pd(v);
+    let hi = _mm256_cmp_pd::<_CMP_GT_OQ>(d, c(PI));
+    let lo = _mm256_cmp_pd::<_CMP_LE_OQ>(d, c(-PI));
+    let w = _mm256_blendv_pd(d, _mm256_sub_pd(d, c(2.0 * PI)), hi);
+    _mm256_blendv_pd(w, _mm256_add_pd(d, c(2.0 * PI)), lo)
+}
+
 /// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
 /// four per step with AVX2: each corner's four padded positions transposed in registers, the
 /// normals transposed back into their padded slots, the area and volume sums kept in two
@@ -1117,7 +1122,6 @@ unsafe fn bending_avx2(
     acc: &mut [f64; LANES],
 ) -> usize {
     use std::arch::x86_64::*;
-    use std::f64::consts::PI;
     let end = edge_v
         .iter()
         .map(|v| v.len())
@@ -1155,12 +1159,7 @@ unsafe fn bending_avx2(
         // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
         let l = _mm256_sqrt_pd(dot4(&e, &e));
         let (th, il) = atan2_inv4(dot4(&cross4(&a, &b), &e), _mm256_mul_pd(dot4(&a, &b), l), l);
-        // d = θ − θ^eq wrapped into (−π, π] (`wrap_angle`).
-        let d = _mm256_sub_pd(th, _mm256_loadu_pd(theta_eq.as_ptr().add(j)));
-        let hi = _mm256_cmp_pd::<_CMP_GT_OQ>(d, c(PI));
-        let lo = _mm256_cmp_pd::<_CMP_LE_OQ>(d, c(-PI));
-        let w = _mm256_blendv_pd(d, _mm256_sub_pd(d, c(2.0 * PI)), hi);
-        let d = _mm256_blendv_pd(w, _mm256_add_pd(d, c(2.0 * PI)), lo);
+        let d = wrap4(_mm256_sub_pd(th, _mm256_loadu_pd(theta_eq.as_ptr().add(j))));
         let kd = _mm256_mul_pd(c(kb), d);
         en[h] = _mm256_add_pd(en[h], _mm256_mul_pd(kd, d));
         let qv = _mm256_mul_pd(_mm256_mul_pd(c(2.0), kd), il);
@@ -1446,6 +1445,37 @@ unsafe fn normal_avx512(
     (a, v, n8)
 }
 
+/// The area and bending terms of one triangle's force coefficients (formulas in
+/// `CellModel::force_sweep`), each if on: −tension ∇A into c = (c11, c12, c22) and bending's
+/// normal weights into y = (y1, y2), from the metric g, 1/|N|, ½ tension and the three edges'
+/// q = (q01, q02, q12). Generic so that one cell and four side by side share the formulas.
+#[inline(always)]
+fn area_bend_terms<R: Real>(
+    [area, bend]: [bool; 2],
+    [g11, g12, g22]: [R; 3],
+    rn: R,
+    ht: R,
+    [q01, q02, q12]: [R; 3],
+    c: &mut [R; 3],
+    y: &mut [R; 2],
+) {
+    let fma = R::fma;
+    if area {
+        let h = ht * rn;
+        c[0] = fma(-h, g22, c[0]);
+        c[1] = fma(h, g12, c[1]);
+        c[2] = fma(-h, g11, c[2]);
+    }
+    if bend {
+        let (h1, h2) = (g11 - g12, g22 - g12);
+        let b1 = fma(q02, g22, -fma(q01, g12, q12 * h2));
+        let b2 = fma(q01, g11, -fma(q02, g12, q12 * h1));
+        let r2 = rn * rn;
+        y[0] = fma(b1, r2, y[0]);
+        y[1] = fma(b2, r2, y[1]);
+    }
+}
+
 /// Triangles or edges per block of the force sweeps (the block buffers stay in L1).
 const BLOCK: usize = 64;
 /// Partial sums per reduction: fixed, so energies do not depend on the vector width.
@@ -1551,8 +1581,9 @@ thread_local! {
 
 /// Adds the membrane forces of many cells sharing one reference mesh into `f` and returns the
 /// total energy. Cell c owns vertices `c·nv .. (c+1)·nv` of `x` and `f`; its energy is written
-/// to `cell_energy[c]`. Parallel over cells (rayon, in the current pool); every cell is computed
-/// by one task in a fixed order, and the total is summed in cell order, so the result is
+/// to `cell_energy[c]`. Parallel over groups of four cells (rayon, in the current pool), each
+/// group computed side by side in vector lanes (`four`) with the bits every cell gets alone
+/// (the last one to three cells one by one), and the total summed in cell order: the result is
 /// bit-identical for any number of threads.
 pub fn batch_forces(
     model: &CellModel,
@@ -1572,11 +1603,18 @@ pub fn batch_forces(
         x.len() / nv,
         "one energy slot per cell expected"
     );
-    f.par_chunks_mut(nv)
-        .zip(x.par_chunks(nv))
-        .zip(cell_energy.par_iter_mut())
-        .with_min_len(4)
-        .for_each(|((fc, xc), ec)| *ec = model.forces(xc, fc));
+    f.par_chunks_mut(4 * nv)
+        .zip(x.par_chunks(4 * nv))
+        .zip(cell_energy.par_chunks_mut(4))
+        .for_each(|((fc, xc), ec)| {
+            if ec.len() == 4 {
+                model.forces4(xc, fc, ec);
+            } else {
+                for ((fv, xv), e) in fc.chunks_mut(nv).zip(xc.chunks(nv)).zip(ec) {
+                    *e = model.forces(xv, fv);
+                }
+            }
+        });
     cell_energy.iter().sum()
 }
 
@@ -1634,6 +1672,81 @@ mod tests {
             .zip(b)
             .fold(0.0f64, |w, (x, y)| w.max((x - y).abs()))
             / m
+    }
+
+    #[test]
+    fn four_cells_side_by_side_match_one_by_one() {
+        // Setup: six differently perturbed n = 4 RBCs (a group of four in vector lanes, then
+        // two cells one by one) under every shear law and term mix, with forces already in `f`
+        // (they must be added to). Reference: `forces` per cell. The lanes do the one-cell
+        // sweeps' operations in the same order (and sum in the same lane order), so forces and
+        // energies must have the same bits wherever the one-cell path is the portable or AVX2
+        // one; with AVX-512 the one-cell path's fused bending rounds differently, and 1e-12 of
+        // the largest value is a few ulp of round-off, far below any modelling error.
+        let mesh = Mesh::rbc(4.0, 4);
+        let nv = mesh.positions.len();
+        let mut x = Vec::new();
+        for c in 0..6 {
+            let mut p = mesh.positions.clone();
+            perturb_positions(&mut p, 0.15 * mesh.mean_edge_length(), 40 + c);
+            x.extend(p);
+        }
+        let f_start: Vec<[f64; 3]> = (0..x.len())
+            .map(|i| [i as f64 * 1e-3, -0.5, 0.25])
+            .collect();
+        let d = MembraneParams::default();
+        let mixes = [
+            d,
+            MembraneParams {
+                shear_law: ShearLaw::NeoHookean,
+                kappa_v: 0.0,
+                ..d
+            },
+            MembraneParams {
+                kappa_s: 0.0,
+                kappa_alpha: 0.0,
+                kappa_b: 0.0,
+                ..d
+            },
+            MembraneParams {
+                kappa_a: 0.0,
+                kappa_v: 0.0,
+                ..d
+            },
+            MembraneParams {
+                kappa_s: 0.0,
+                kappa_alpha: 0.0,
+                kappa_a: 0.0,
+                ..d
+            },
+        ];
+        #[cfg(target_arch = "x86_64")]
+        let exact = !has_avx512();
+        #[cfg(not(target_arch = "x86_64"))]
+        let exact = true;
+        for params in mixes {
+            let model = CellModel::new(&mesh, params);
+            let mut f = f_start.clone();
+            let mut e = vec![0.0; 6];
+            let total = batch_forces(&model, &x, &mut f, &mut e);
+            let mut f1 = f_start.clone();
+            let e1: Vec<f64> = (0..6)
+                .map(|c| {
+                    let r = c * nv..(c + 1) * nv;
+                    model.forces(&x[r.clone()], &mut f1[r])
+                })
+                .collect();
+            let flat = |f: &[[f64; 3]]| f.iter().flatten().copied().collect::<Vec<f64>>();
+            let (a, b) = (flat(&f), flat(&f1));
+            if exact {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "forces, {params:?}");
+                assert_eq!(bits(&e), bits(&e1), "energies, {params:?}");
+            }
+            assert!(rel_diff(&a, &b) <= 1e-12, "forces differ, {params:?}");
+            assert!(rel_diff(&e, &e1) <= 1e-12, "energies differ, {params:?}");
+            assert_eq!(total, e.iter().sum::<f64>());
+        }
     }
 
     #[test]

@@ -12,6 +12,7 @@
 //! adjacent triangles and their opposite vertices in the order the bending energy uses: the edge
 //! (v0, v1) runs v0 → v1 in `tri[0]` (whose third vertex is `opp[0]`) and v1 → v0 in `tri[1]`.
 
+use super::real::Real;
 use std::collections::HashMap;
 
 /// Evans–Fung shape constant C0.
@@ -399,16 +400,16 @@ pub(crate) fn fma(a: f64, b: f64, c: f64) -> f64 {
 }
 /// `dot` with fused multiply-adds (the force sweeps; `dot` stays plain for `energies`).
 #[inline(always)]
-pub(crate) fn dot_f(a: [f64; 3], b: [f64; 3]) -> f64 {
-    fma(a[0], b[0], fma(a[1], b[1], a[2] * b[2]))
+pub(crate) fn dot_f<R: Real>(a: [R; 3], b: [R; 3]) -> R {
+    R::fma(a[0], b[0], R::fma(a[1], b[1], a[2] * b[2]))
 }
 /// `cross` with fused multiply-adds.
 #[inline(always)]
-pub(crate) fn cross_f(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn cross_f<R: Real>(a: [R; 3], b: [R; 3]) -> [R; 3] {
     [
-        fma(a[1], b[2], -(a[2] * b[1])),
-        fma(a[2], b[0], -(a[0] * b[2])),
-        fma(a[0], b[1], -(a[1] * b[0])),
+        R::fma(a[1], b[2], -(a[2] * b[1])),
+        R::fma(a[2], b[0], -(a[0] * b[2])),
+        R::fma(a[0], b[1], -(a[1] * b[0])),
     ]
 }
 #[inline(always)]

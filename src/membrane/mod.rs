@@ -12,6 +12,7 @@ pub mod cell;
 pub mod geometry;
 pub mod mesh;
 pub mod neohookean;
+pub mod real;
 pub mod shear;
 pub mod skalak;
 pub mod stretch;

@@ -5,6 +5,7 @@
 //! Dhenin, J. Fluid Mech. 460 (2002); PHYSICS.md §3. κ_S is the surface Young modulus
 //! E_s = 3 G_s, so the small-strain shear modulus is G_s = κ_S/3 (surface Poisson ratio ½).
 
+use super::real::Real;
 use super::shear::StrainEnergy;
 use serde::{Deserialize, Serialize};
 
@@ -31,9 +32,10 @@ impl NeoHookeanParams {
 
 impl StrainEnergy for NeoHookeanParams {
     #[inline(always)]
-    fn density(&self, i1: f64, i2: f64) -> (f64, f64, f64) {
+    fn density<R: Real>(&self, i1: R, i2: R) -> (R, R, R) {
+        let c = R::splat;
         let k = self.kappa_s / 6.0;
-        let j2 = 1.0 / (i2 + 1.0);
-        (k * (i1 - 1.0 + j2), k, -k * j2 * j2)
+        let j2 = c(1.0) / (i2 + c(1.0));
+        (c(k) * (i1 - c(1.0) + j2), c(k), c(-k) * j2 * j2)
     }
 }

@@ -11,12 +11,14 @@
 //! D_m is written in an orthonormal frame of the reference triangle whose first axis is the edge
 //! x1 − x0, so D_m and its inverse are upper triangular: only (m00, m01, m11) are stored.
 
-use super::mesh::{cross, dot, fma, sub};
+use super::mesh::{cross, dot, sub};
+use super::real::Real;
 
 /// An in-plane hyperelastic law: energy per reference area as a function of the strain invariants.
 pub trait StrainEnergy {
-    /// Returns (w, ∂w/∂I1, ∂w/∂I2) at the invariants I1 = λ1² + λ2² − 2, I2 = λ1²λ2² − 1.
-    fn density(&self, i1: f64, i2: f64) -> (f64, f64, f64);
+    /// Returns (w, ∂w/∂I1, ∂w/∂I2) at the invariants I1 = λ1² + λ2² − 2, I2 = λ1²λ2² − 1 (of
+    /// one triangle, or of four cells' triangles side by side).
+    fn density<R: Real>(&self, i1: R, i2: R) -> (R, R, R);
 }
 
 /// Reference data of one triangle: the upper-triangular D_m⁻¹ = [[m00, m01], [0, m11]] and the
@@ -76,31 +78,40 @@ pub fn triangle_forces<S: StrainEnergy>(
 /// Energy of one triangle and −A0 K (see the module doc) from its metric g11 = e1·e1,
 /// g12 = e1·e2, g22 = e2·e2: the forces on vertices 1 and 2 are h00 e1 + h01 e2 and
 /// h01 e1 + h11 e2. Returns (A0 w, h00, h01, h11); the force sweep needs only these scalars.
+/// Generic over [`Real`] so that four cells' triangles run side by side with the same bits.
 #[inline(always)]
-pub fn triangle_stress<S: StrainEnergy>(
+pub fn triangle_stress<S: StrainEnergy, R: Real>(
     law: &S,
     r: &TriangleRef,
-    g11: f64,
-    g12: f64,
-    g22: f64,
-) -> (f64, f64, f64, f64) {
+    g11: R,
+    g12: R,
+    g22: R,
+) -> (R, R, R, R) {
+    let c = R::splat;
+    let fma = R::fma;
+    // Products of reference data alone are formed in f64 (as before the lanes existed).
     let (m00, m01, m11, a0) = (r[0], r[1], r[2], r[3]);
     // C = Mᵀ G M with M upper triangular.
-    let c00 = m00 * m00 * g11;
-    let c01 = m00 * fma(m01, g11, m11 * g12);
-    let c11 = fma(m01 * m01, g11, fma(2.0 * m01 * m11, g12, m11 * m11 * g22));
-    let i1 = c00 + c11 - 2.0;
-    let i2 = fma(c00, c11, -fma(c01, c01, 1.0));
+    let c00 = c(m00 * m00) * g11;
+    let c01 = c(m00) * fma(c(m01), g11, c(m11) * g12);
+    let c11 = fma(
+        c(m01 * m01),
+        g11,
+        fma(c(2.0 * m01 * m11), g12, c(m11 * m11) * g22),
+    );
+    let i1 = c00 + c11 - c(2.0);
+    let i2 = fma(c00, c11, -fma(c01, c01, c(1.0)));
     let (w, w1, w2) = law.density(i1, i2);
     // −A0 S/2 with S = 2 w1 I + 2 w2 adj(C).
-    let (w1, w2) = (-2.0 * a0 * w1, -2.0 * a0 * w2);
+    let (w1, w2) = (c(-2.0 * a0) * w1, c(-2.0 * a0) * w2);
     let s00 = fma(w2, c11, w1);
     let s11 = fma(w2, c00, w1);
     let s01 = -w2 * c01;
     // −A0 K = M (−A0 S) Mᵀ (symmetric)
+    let (m00, m01, m11) = (c(m00), c(m01), c(m11));
     let q0 = fma(m00, s01, m01 * s11);
     let k00 = fma(fma(m00, s00, m01 * s01), m00, q0 * m01);
     let k01 = q0 * m11;
     let k11 = m11 * s11 * m11;
-    (a0 * w, k00, k01, k11)
+    (c(a0) * w, k00, k01, k11)
 }

@@ -5,6 +5,7 @@
 //! 13 (1973); Krüger et al., Comput. Math. Appl. 61 (2011). Small-strain surface shear modulus
 //! G_s = κ_S/3; area-dilation modulus κ_S/3 + κ_α (for κ_α ≫ κ_S the area is nearly conserved).
 
+use super::real::Real;
 use super::shear::StrainEnergy;
 use serde::{Deserialize, Serialize};
 
@@ -37,12 +38,13 @@ impl SkalakParams {
 
 impl StrainEnergy for SkalakParams {
     #[inline(always)]
-    fn density(&self, i1: f64, i2: f64) -> (f64, f64, f64) {
+    fn density<R: Real>(&self, i1: R, i2: R) -> (R, R, R) {
+        let c = R::splat;
         let ks = self.kappa_s;
         let ka = self.kappa_alpha;
-        let w = ks / 12.0 * (i1 * i1 + 2.0 * i1 - 2.0 * i2) + ka / 12.0 * i2 * i2;
+        let w = c(ks / 12.0) * (i1 * i1 + c(2.0) * i1 - c(2.0) * i2) + c(ka / 12.0) * i2 * i2;
         // Constant quotients first: a division per triangle bounded the force sweep.
-        let (k6, a6) = (ks / 6.0, ka / 6.0);
-        (w, k6 * (i1 + 1.0), a6 * i2 - k6)
+        let (k6, a6) = (c(ks / 6.0), c(ka / 6.0));
+        (w, k6 * (i1 + c(1.0)), a6 * i2 - k6)
     }
 }
