@@ -31,9 +31,11 @@ pub struct MembraneBenchReport {
     /// /proc/thread-self/schedstat (Linux; None elsewhere). On a shared machine the wall time
     /// includes time the thread waited for a core; this does not.
     pub cpu_ms_per_eval_1t: Option<f64>,
-    /// One-thread µs per cell of the batch (`ms_per_eval_1t` / cells).
+    /// One-thread µs per cell of the batch (`ms_per_eval_1t` / cells): `batch_forces`, which
+    /// takes the cells four at a time side by side in vector lanes.
     pub us_per_cell_1t: f64,
-    /// µs per cell of one cell evaluated alone, minimum over many evaluations (the unpreempted
+    /// µs per cell of one cell evaluated alone (`CellModel::forces`, the one-cell path the batch
+    /// keeps for its last one to three cells), minimum over many evaluations (the unpreempted
     /// cost with the cell in cache): all terms, then each term alone. Every term alone includes
     /// the shared triangle sweeps, so the parts add up to more than the whole.
     pub terms_us_per_cell: TermTimes,

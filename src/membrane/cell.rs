@@ -17,8 +17,9 @@
 //! holds the AVX-512 path to round-off and the AVX2 path to the bit. `energies` is an independent, plain evaluation
 //! of the same energies (libm atan2, no caching, no fused multiply-adds) that the tests
 //! differentiate numerically. `batch_forces` evaluates many cells sharing one reference mesh in
-//! parallel (rayon, one task per cell, each cell writing only its own force slice),
-//! bit-identical for any thread count.
+//! parallel (rayon, one task per group of four cells, each group writing only its own force
+//! slices), the four side by side in vector lanes (`four`: the same three sweeps with the bits
+//! of the portable loops), bit-identical for any thread count.
 
 use super::area::AreaParams;
 use super::bending::{

@@ -3,7 +3,8 @@
 //!
 //! One model per file: `skalak` and `neohookean` (in-plane laws, integrated over linear
 //! triangles by `shear`), `bending`, `area`, `volume`; `cell` composes them into a `CellModel`
-//! and evaluates batches of cells in parallel. This module never sees the lattice.
+//! and evaluates batches of cells in parallel, four at a time side by side in vector lanes
+//! (the formulas are generic over `real::Real`). This module never sees the lattice.
 
 pub mod area;
 pub mod bench;
