@@ -25,7 +25,7 @@ use super::area::AreaParams;
 use super::bending::{
     atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_MOREBITS, ATAN_P, ATAN_Q,
 };
-use super::mesh::{cross_f, dot_f, fma, sub, Mesh};
+use super::mesh::{cross_f, dot_f, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
 use super::real::Real;
 use super::shear::{triangle_reference, triangle_stress, StrainEnergy, TriangleRef};
@@ -428,11 +428,8 @@ impl CellModel {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
         let p = &self.params;
-        let shear_on = p.shear_active();
-        let area_on = p.kappa_a != 0.0;
-        let vol_on = p.kappa_v != 0.0;
-        let bend_on = p.kappa_b != 0.0;
-        if !(shear_on || area_on || vol_on || bend_on) {
+        let on = self.terms_on();
+        if on == [false; 4] {
             return 0.0;
         }
         SCRATCH.with(|cell| {
@@ -448,20 +445,10 @@ impl CellModel {
             // Edge vectors and normals for all terms, the totals A and V for the penalties (and
             // in the vector kernel, most of the bending).
             let (a, v) = self.normal_sweep_with(x, s, true);
-            let mut energy = 0.0;
-            let (mut tension, mut pressure) = (0.0, 0.0);
-            if area_on {
-                energy += p.area().energy(a, self.area0);
-                tension = p.area().tension(a, self.area0);
-            }
-            if vol_on {
-                energy += p.volume().energy(v, self.volume0);
-                pressure = p.volume().pressure(v, self.volume0);
-            }
-            if bend_on {
+            let (mut energy, tension, pressure) = self.penalties(a, v);
+            if on[3] {
                 energy += self.bending_sweep(x, s);
             }
-            let on = [shear_on, area_on, vol_on, bend_on];
             energy += match p.shear_law {
                 ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
                 ShearLaw::NeoHookean => {
@@ -474,6 +461,34 @@ impl CellModel {
             s.xs = xs;
             energy
         })
+    }
+
+    /// Which terms have a non-zero modulus: [shear, area, volume, bending].
+    fn terms_on(&self) -> [bool; 4] {
+        let p = &self.params;
+        [
+            p.shear_active(),
+            p.kappa_a != 0.0,
+            p.kappa_v != 0.0,
+            p.kappa_b != 0.0,
+        ]
+    }
+
+    /// The global area and volume penalties at total area `a` and volume `v`, each if on:
+    /// (their energy, the tension, the pressure); 0 for a term that is off.
+    fn penalties(&self, a: f64, v: f64) -> (f64, f64, f64) {
+        let p = &self.params;
+        let mut energy = 0.0;
+        let (mut tension, mut pressure) = (0.0, 0.0);
+        if p.kappa_a != 0.0 {
+            energy += p.area().energy(a, self.area0);
+            tension = p.area().tension(a, self.area0);
+        }
+        if p.kappa_v != 0.0 {
+            energy += p.volume().energy(v, self.volume0);
+            pressure = p.volume().pressure(v, self.volume0);
+        }
+        (energy, tension, pressure)
     }
 
     /// Sweep 1: caches N = e1 × e2 (padded, for the edge gather), 1/|N| and the metric per
@@ -786,24 +801,9 @@ impl CellModel {
                 let p0 = x[i[0]].0;
                 let e1 = sub4(x[i[1]].0, p0);
                 let e2 = sub4(x[i[2]].0, p0);
-                let (c11, c12, c22, y1, y2) = (co[0][j], co[1][j], co[2][j], co[3][j], co[4][j]);
-                let nv = nrm[j].0;
-                let mut f1 = [0.0; 4];
-                let mut f2 = [0.0; 4];
-                let mut f0 = [0.0; 4];
-                for k in 0..4 {
-                    let (z1, z2) = if VOL || BEND {
-                        (y1 * nv[k], y2 * nv[k])
-                    } else {
-                        (0.0, 0.0)
-                    };
-                    f1[k] = fma(c11, e1[k], fma(c12, e2[k], z1));
-                    f2[k] = fma(c12, e1[k], fma(c22, e2[k], z2));
-                    f0[k] = -f1[k] - f2[k];
-                    if VOL {
-                        f0[k] = fma(gs, nv[k], f0[k]);
-                    }
-                }
+                let c = [co[0][j], co[1][j], co[2][j]];
+                let y = [co[3][j], co[4][j]];
+                let [f0, f1, f2] = corner_forces([VOL, BEND], c, y, [e1, e2, nrm[j].0], gs);
                 acc_v[i[0]].add(f0);
                 acc_v[i[1]].add(f1);
                 acc_v[i[2]].add(f2);
@@ -1475,6 +1475,37 @@ fn area_bend_terms<R: Real>(
         y[0] = fma(b1, r2, y[0]);
         y[1] = fma(b2, r2, y[1]);
     }
+}
+
+/// The forces on one triangle's corners 0, 1, 2 (formulas in `CellModel::force_sweep`) from
+/// its coefficients c = (c11, c12, c22), y = (y1, y2), its edge vectors e1, e2 and normal N
+/// (N components: 3, or 4 with padding) and the volume term's −3 p/6 in `gs`; the N terms only
+/// if volume or bending is on. Generic so that one cell and four side by side share it.
+#[inline(always)]
+fn corner_forces<R: Real, const N: usize>(
+    [vol, bend]: [bool; 2],
+    [c11, c12, c22]: [R; 3],
+    [y1, y2]: [R; 2],
+    [e1, e2, nv]: [[R; N]; 3],
+    gs: R,
+) -> [[R; N]; 3] {
+    let fma = R::fma;
+    let zero = R::splat(0.0);
+    let mut f = [[zero; N]; 3];
+    for k in 0..N {
+        let (z1, z2) = if vol || bend {
+            (y1 * nv[k], y2 * nv[k])
+        } else {
+            (zero, zero)
+        };
+        f[1][k] = fma(c11, e1[k], fma(c12, e2[k], z1));
+        f[2][k] = fma(c12, e1[k], fma(c22, e2[k], z2));
+        f[0][k] = -f[1][k] - f[2][k];
+        if vol {
+            f[0][k] = fma(gs, nv[k], f[0][k]);
+        }
+    }
+    f
 }
 
 /// Triangles or edges per block of the force sweeps (the block buffers stay in L1).

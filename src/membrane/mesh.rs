@@ -369,7 +369,7 @@ fn icosahedron() -> ([[f64; 3]; 12], [[usize; 3]; 20]) {
 }
 
 #[inline(always)]
-pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn sub<R: Real>(a: [R; 3], b: [R; 3]) -> [R; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 #[inline(always)]

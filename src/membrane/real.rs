@@ -101,12 +101,6 @@ impl Real for V4 {
     }
 }
 
-/// a − b.
-#[inline(always)]
-pub fn sub3<R: Real>(a: [R; 3], b: [R; 3]) -> [R; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

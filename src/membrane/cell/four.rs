@@ -4,9 +4,9 @@
 //! transposes and every lane busy. The three sweeps are those of `CellModel::forces`, operation
 //! for operation and summed in the same lane order, so every cell gets the bits it gets alone.
 
-use super::{area_bend_terms, CellModel, ShearLaw, LANES};
-use crate::membrane::mesh::{cross_f, dot_f};
-use crate::membrane::real::{sub3, Real, V4};
+use super::{area_bend_terms, corner_forces, CellModel, ShearLaw, LANES};
+use crate::membrane::mesh::{cross_f, dot_f, sub};
+use crate::membrane::real::{Real, V4};
 use crate::membrane::shear::{triangle_stress, StrainEnergy};
 use std::cell::RefCell;
 
@@ -89,12 +89,7 @@ impl CellModel {
         assert_eq!(f.len(), 4 * nv, "forces of four cells expected");
         assert_eq!(energy.len(), 4, "four energy slots expected");
         let p = &self.params;
-        let on = [
-            p.shear_active(),
-            p.kappa_a != 0.0,
-            p.kappa_v != 0.0,
-            p.kappa_b != 0.0,
-        ];
+        let on = self.terms_on();
         if on == [false; 4] {
             energy.fill(0.0);
             return;
@@ -125,14 +120,7 @@ impl CellModel {
             let mut e = [0.0; 4];
             let (mut tension, mut pressure) = (V4::default(), V4::default());
             for c in 0..4 {
-                if on[1] {
-                    e[c] += p.area().energy(a[c], self.area0);
-                    tension.0[c] = p.area().tension(a[c], self.area0);
-                }
-                if on[2] {
-                    e[c] += p.volume().energy(v[c], self.volume0);
-                    pressure.0[c] = p.volume().pressure(v[c], self.volume0);
-                }
+                (e[c], tension.0[c], pressure.0[c]) = self.penalties(a[c], v[c]);
             }
             if on[3] {
                 let eb = self.bending_sweep4(s);
@@ -174,8 +162,8 @@ impl CellModel {
             .zip(s.nrm.iter_mut().zip(&mut s.rn));
         for (j, (((&i0, &i1), &i2), (nrm, rn))) in tris.enumerate() {
             let x0 = xs[i0 as usize];
-            let a = sub3(xs[i1 as usize], x0);
-            let c = sub3(xs[i2 as usize], x0);
+            let a = sub(xs[i1 as usize], x0);
+            let c = sub(xs[i2 as usize], x0);
             let nv = cross_f(a, c);
             let n2 = dot_f(nv, nv);
             let r = V4::splat(1.0) / n2.sqrt();
@@ -183,7 +171,7 @@ impl CellModel {
             *rn = r;
             let l = j % LANES;
             acc_a[l] = acc_a[l] + n2 * r;
-            acc_v[l] = acc_v[l] + dot_f(sub3(x0, xr), nv);
+            acc_v[l] = acc_v[l] + dot_f(sub(x0, xr), nv);
         }
         let a = [0, 1, 2, 3].map(|c| 0.5 * lane_total(&acc_a, c));
         let v = [0, 1, 2, 3].map(|c| lane_total(&acc_v, c) / 6.0);
@@ -204,7 +192,7 @@ impl CellModel {
             for b0 in r.clone().step_by(BLOCK4) {
                 let b = b0..(b0 + BLOCK4).min(r.end);
                 for (j, g) in b.clone().zip(&mut geo) {
-                    let e = sub3(xs[vb[j] as usize], xs[va[j] as usize]);
+                    let e = sub(xs[vb[j] as usize], xs[va[j] as usize]);
                     let (n1, n2) = (nrm[ta[j] as usize], nrm[tb[j] as usize]);
                     // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
                     let l = dot_f(e, e).sqrt();
@@ -233,7 +221,6 @@ impl CellModel {
         pressure: V4,
     ) -> [f64; 4] {
         let [shear, area, vol, bend] = on;
-        let fma = V4::fma;
         let mut acc = [V4::default(); LANES];
         let ht = V4::splat(0.5) * tension;
         let p6 = if vol {
@@ -247,8 +234,8 @@ impl CellModel {
         for (j, (t, te)) in self.tri.iter().zip(&self.tri_edges).enumerate() {
             let i = t.map(|v| v as usize);
             let x0 = xs[i[0]];
-            let e1 = sub3(xs[i[1]], x0);
-            let e2 = sub3(xs[i[2]], x0);
+            let e1 = sub(xs[i[1]], x0);
+            let e2 = sub(xs[i[2]], x0);
             let (g11, g12, g22) = (dot_f(e1, e1), dot_f(e1, e2), dot_f(e2, e2));
             let mut c = [V4::default(); 3];
             let mut y = [-p6, -p6];
@@ -264,25 +251,8 @@ impl CellModel {
                 [V4::default(); 3]
             };
             area_bend_terms([area, bend], [g11, g12, g22], rn[j], ht, qs, &mut c, &mut y);
-            let ([c11, c12, c22], [y1, y2]) = (c, y);
-            let nv = nrm[j];
-            let mut f0 = [V4::default(); 3];
-            let mut f1 = [V4::default(); 3];
-            let mut f2 = [V4::default(); 3];
-            for k in 0..3 {
-                let (z1, z2) = if vol || bend {
-                    (y1 * nv[k], y2 * nv[k])
-                } else {
-                    (V4::default(), V4::default())
-                };
-                f1[k] = fma(c11, e1[k], fma(c12, e2[k], z1));
-                f2[k] = fma(c12, e1[k], fma(c22, e2[k], z2));
-                f0[k] = -f1[k] - f2[k];
-                if vol {
-                    f0[k] = fma(gs, nv[k], f0[k]);
-                }
-            }
-            for (v, g) in i.into_iter().zip([f0, f1, f2]) {
+            let fs = corner_forces([vol, bend], c, y, [e1, e2, nrm[j]], gs);
+            for (v, g) in i.into_iter().zip(fs) {
                 let a = &mut s.acc[v];
                 for k in 0..3 {
                     a[k] = a[k] + g[k];
