@@ -517,16 +517,29 @@ pub fn ibm(
 pub struct MembraneVsFluid {
     /// The membrane timings.
     pub membrane: crate::membrane::MembraneBenchReport,
-    /// A BGK fluid step on the same box as the paper (100×100×160), all threads, ms.
+    /// A BGK fluid step on the same box as the paper (100×100×160), all threads, ms (median of
+    /// `bench lbm`'s timing).
     pub fluid_ms_per_step: f64,
     /// Fluid MLUPS of that step.
     pub fluid_mlups: f64,
-    /// membrane ms / fluid ms, all threads (goal: ≤ 1).
+    /// membrane ms / fluid ms, all threads (goal: ≤ 1): the median of `pair_ratios`.
     pub ratio: f64,
+    /// The ratio of one membrane evaluation to the fluid step right after it, for each of the
+    /// [`PAIRS`] alternations in one pool: both see the same state of a shared machine, which
+    /// medians timed seconds apart do not.
+    pub pair_ratios: Vec<f64>,
+    /// Median membrane ms of the alternations.
+    pub pair_membrane_ms: f64,
+    /// Median fluid ms of the alternations.
+    pub pair_fluid_ms: f64,
 }
 
+/// Alternations of one membrane evaluation and one fluid step in `bench membrane`.
+pub const PAIRS: usize = 11;
+
 /// Membrane forces of `cells` cells (the paper's heaviest load: 917 × 812 vertices) against one
-/// fluid step on the paper's box, measured in the same run.
+/// fluid step on the paper's box, measured in the same run: each alone (`bench_membrane`,
+/// `bench_lbm`), then alternated [`PAIRS`] times in one pool of `threads` threads.
 pub fn membrane(
     cells: usize,
     mesh_frequency: usize,
@@ -535,10 +548,41 @@ pub fn membrane(
 ) -> MembraneVsFluid {
     let membrane = crate::membrane::bench_membrane(cells, mesh_frequency, threads, reps);
     let params = crate::fluid::FluidParams::default();
-    let f = crate::fluid::bench::bench_lbm([100, 100, 160], threads, &params, 10, 3);
-    let fluid_ms = 100.0 * 100.0 * 160.0 / (f.mlups * 1e3);
+    let size = [100, 100, 160];
+    let f = crate::fluid::bench::bench_lbm(size, threads, &params, 10, 3);
+    let fluid_ms = (size[0] * size[1] * size[2]) as f64 / (f.mlups * 1e3);
+    let mut load = crate::membrane::MembraneLoad::new(cells, mesh_frequency);
+    let mut fluid = crate::fluid::Fluid::new(
+        size,
+        &params,
+        0.05,
+        false,
+        crate::fluid::InitialFlow::Couette,
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .expect("cannot build a rayon thread pool for the benchmark");
+    let pairs: Vec<(f64, f64)> = pool.install(|| {
+        load.eval_ms();
+        fluid.step();
+        (0..PAIRS)
+            .map(|_| {
+                let (m, _) = load.eval_ms();
+                let t0 = Instant::now();
+                fluid.step();
+                (m, t0.elapsed().as_secs_f64() * 1e3)
+            })
+            .collect()
+    });
+    let ratios: Vec<f64> = pairs.iter().map(|&(m, f)| m / f).collect();
+    let ms: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+    let fs: Vec<f64> = pairs.iter().map(|p| p.1).collect();
     MembraneVsFluid {
-        ratio: membrane.ms_per_eval / fluid_ms,
+        ratio: crate::fluid::bench::median(&ratios),
+        pair_ratios: ratios,
+        pair_membrane_ms: crate::fluid::bench::median(&ms),
+        pair_fluid_ms: crate::fluid::bench::median(&fs),
         membrane,
         fluid_ms_per_step: fluid_ms,
         fluid_mlups: f.mlups,

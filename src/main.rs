@@ -351,10 +351,21 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         let t = &m.terms_us_per_cell;
                         println!("  us per cell, 1 thread: batch {:.2}; one cell alone {:.2} = Skalak {:.2}, bending {:.2}, area+volume {:.2} each alone", m.us_per_cell_1t, t.all, t.skalak, t.bending, t.area_volume);
                         println!(
-                            "  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS)",
-                            r.fluid_ms_per_step, r.fluid_mlups
+                            "  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS); membrane / fluid from the two medians {:.2}",
+                            r.fluid_ms_per_step, r.fluid_mlups, m.ms_per_eval / r.fluid_ms_per_step
                         );
-                        println!("  membrane / fluid = {:.2} (goal <= 1)", r.ratio);
+                        let (lo, hi) = r
+                            .pair_ratios
+                            .iter()
+                            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+                        println!(
+                            "  alternated {} times ({} threads): membrane {:.2} ms, fluid step {:.2} ms (medians)",
+                            r.pair_ratios.len(), m.threads, r.pair_membrane_ms, r.pair_fluid_ms
+                        );
+                        println!(
+                            "  membrane / fluid = {:.2} (median of the pairs, range {:.2}-{:.2}; goal <= 1)",
+                            r.ratio, lo, hi
+                        );
                     }
                     Ok(())
                 }

@@ -48,7 +48,8 @@ pub struct LbmBenchReport {
     pub mlups_1t_samples: Vec<f64>,
 }
 
-fn median(v: &[f64]) -> f64 {
+/// The median of `v` (the mean of the middle two for an even length; 0 when empty).
+pub(crate) fn median(v: &[f64]) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(|a, b| a.total_cmp(b));
     let n = s.len();

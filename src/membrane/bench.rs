@@ -104,33 +104,69 @@ fn thread_cpu_ms() -> Option<f64> {
     Some(ns * 1e-6)
 }
 
-/// Times `reps` evaluations (after two warm-up evaluations) of the membrane forces of `cells`
-/// red blood cells of radius 9 with mesh frequency `mesh_frequency`, each vertex perturbed by up
-/// to 5 % of the mean edge length, and reports the medians for 1 and `threads` threads.
+/// The benchmark's load: `cells` red blood cells of radius 9 and mesh frequency
+/// `mesh_frequency` with the default moduli, each vertex perturbed by up to 5 % of the mean edge
+/// length, the cells side by side in space (as in a suspension).
+pub struct Load {
+    mesh: Mesh,
+    model: CellModel,
+    x: Vec<[f64; 3]>,
+    f: Vec<[f64; 3]>,
+    e: Vec<f64>,
+}
+
+impl Load {
+    /// Builds the load.
+    pub fn new(cells: usize, mesh_frequency: usize) -> Load {
+        let mesh = Mesh::rbc(9.0, mesh_frequency);
+        let model = CellModel::new(&mesh, MembraneParams::default());
+        let nv = mesh.n_vertices();
+        let amp = 0.05 * mesh.mean_edge_length();
+        let mut x = Vec::with_capacity(cells * nv);
+        for c in 0..cells {
+            let mut xc = mesh.positions.clone();
+            perturb_positions(&mut xc, amp, 0x5eed + c as u64);
+            let d = [
+                20.0 * (c % 5) as f64,
+                20.0 * ((c / 5) % 5) as f64,
+                8.0 * (c / 25) as f64,
+            ];
+            translate_positions(&mut xc, d);
+            x.extend_from_slice(&xc);
+        }
+        Load {
+            f: vec![[0.0; 3]; x.len()],
+            e: vec![0.0; cells],
+            mesh,
+            model,
+            x,
+        }
+    }
+
+    /// One evaluation of all membrane forces in the current rayon pool; returns its wall ms and
+    /// the calling thread's CPU ms (where available). Clearing the forces first belongs to the
+    /// coupling's step, not to the membrane: it is not timed.
+    pub fn eval_ms(&mut self) -> (f64, Option<f64>) {
+        self.f.iter_mut().for_each(|v| *v = [0.0; 3]);
+        let c0 = thread_cpu_ms();
+        let t0 = Instant::now();
+        std::hint::black_box(batch_forces(&self.model, &self.x, &mut self.f, &mut self.e));
+        let wall = t0.elapsed().as_secs_f64() * 1e3;
+        (wall, c0.zip(thread_cpu_ms()).map(|(a, b)| b - a))
+    }
+}
+
+/// Times `reps` evaluations (after two warm-up evaluations) of the membrane forces of the
+/// [`Load`] of `cells` cells with mesh frequency `mesh_frequency` and reports the medians for 1
+/// and `threads` threads.
 pub fn bench_membrane(
     cells: usize,
     mesh_frequency: usize,
     threads: usize,
     reps: usize,
 ) -> MembraneBenchReport {
-    let mesh = Mesh::rbc(9.0, mesh_frequency);
-    let model = CellModel::new(&mesh, MembraneParams::default());
-    let nv = mesh.n_vertices();
-    let amp = 0.05 * mesh.mean_edge_length();
-    let mut x = Vec::with_capacity(cells * nv);
-    for c in 0..cells {
-        let mut xc = mesh.positions.clone();
-        perturb_positions(&mut xc, amp, 0x5eed + c as u64);
-        let d = [
-            20.0 * (c % 5) as f64,
-            20.0 * ((c / 5) % 5) as f64,
-            8.0 * (c / 25) as f64,
-        ];
-        translate_positions(&mut xc, d);
-        x.extend_from_slice(&xc);
-    }
-    let mut f = vec![[0.0; 3]; x.len()];
-    let mut e = vec![0.0; cells];
+    let mut load = Load::new(cells, mesh_frequency);
+    let nv = load.mesh.n_vertices();
     let reps = reps.max(1);
     let mut time_with = |n: usize| -> (f64, Option<f64>) {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -141,17 +177,10 @@ pub fn bench_membrane(
             let mut samples = Vec::with_capacity(reps);
             let mut cpu = Vec::with_capacity(reps);
             for k in 0..reps + 2 {
-                // Clearing the force field belongs to the coupling's step, not to the membrane.
-                f.iter_mut().for_each(|v| *v = [0.0; 3]);
-                let c0 = thread_cpu_ms();
-                let t0 = Instant::now();
-                std::hint::black_box(batch_forces(&model, &x, &mut f, &mut e));
-                let dt = t0.elapsed().as_secs_f64() * 1e3;
+                let (dt, c) = load.eval_ms();
                 if k >= 2 {
                     samples.push(dt);
-                    if let (Some(a), Some(b)) = (c0, thread_cpu_ms()) {
-                        cpu.push(b - a);
-                    }
+                    cpu.extend(c);
                 }
             }
             samples.sort_by(f64::total_cmp);
@@ -163,7 +192,7 @@ pub fn bench_membrane(
     let (ms1, cpu1) = time_with(1);
     let threads = threads.max(1);
     let (msn, _) = time_with(threads);
-    let terms = term_times(&mesh, &x[..nv]);
+    let terms = term_times(&load.mesh, &load.x[..nv]);
     let nvf = (cells * nv) as f64;
     MembraneBenchReport {
         cells,
