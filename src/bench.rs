@@ -546,12 +546,12 @@ pub fn membrane(
     threads: usize,
     reps: usize,
 ) -> MembraneVsFluid {
-    let membrane = crate::membrane::bench_membrane(cells, mesh_frequency, threads, reps);
+    let mut load = crate::membrane::bench::Load::new(cells, mesh_frequency);
+    let membrane = crate::membrane::bench::bench_membrane_on(&mut load, threads, reps);
     let params = crate::fluid::FluidParams::default();
     let size = [100, 100, 160];
     let f = crate::fluid::bench::bench_lbm(size, threads, &params, 10, 3);
     let fluid_ms = (size[0] * size[1] * size[2]) as f64 / (f.mlups * 1e3);
-    let mut load = crate::membrane::MembraneLoad::new(cells, mesh_frequency);
     let mut fluid = crate::fluid::Fluid::new(
         size,
         &params,

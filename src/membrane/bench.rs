@@ -165,7 +165,12 @@ pub fn bench_membrane(
     threads: usize,
     reps: usize,
 ) -> MembraneBenchReport {
-    let mut load = Load::new(cells, mesh_frequency);
+    bench_membrane_on(&mut Load::new(cells, mesh_frequency), threads, reps)
+}
+
+/// [`bench_membrane`] on a load already built (which the caller may time further).
+pub fn bench_membrane_on(load: &mut Load, threads: usize, reps: usize) -> MembraneBenchReport {
+    let cells = load.e.len();
     let nv = load.mesh.n_vertices();
     let reps = reps.max(1);
     let mut time_with = |n: usize| -> (f64, Option<f64>) {

@@ -20,7 +20,7 @@ pub mod stretch;
 pub mod volume;
 
 pub use area::AreaParams;
-pub use bench::{bench_membrane, Load as MembraneLoad, MembraneBenchReport};
+pub use bench::{bench_membrane, MembraneBenchReport};
 pub use bending::BendingParams;
 pub use cell::{batch_forces, CellModel, CellSet, EnergyBreakdown, MembraneParams, ShearLaw};
 pub use geometry::InertiaEllipsoid;
