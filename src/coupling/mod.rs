@@ -682,10 +682,11 @@ mod tests {
     fn step_velocity_matches_nodes() {
         use crate::fluid::{Fluid, FluidParams, InitialFlow, Precision};
         // nz = 40 gives several runs of planes with 2 or more threads; nz = 3 one run
-        // with no plane inside it.
+        // with no plane inside it. nx = 9 and 13: rows with one and two register blocks of
+        // four nodes and a tail; nx = 5: the end nodes only.
         for (size, threads) in [
             ([9, 6, 40], 2),
-            ([9, 6, 40], 3),
+            ([13, 6, 40], 3),
             ([9, 6, 40], 1),
             ([5, 4, 3], 2),
         ] {
