@@ -489,6 +489,7 @@ unsafe fn velocity4<T: Real>(p: &[*const T; 19], f: [V<4>; 3], u: &mut [[f64; 3]
     use std::arch::x86_64::*;
     // SAFETY (all intrinsics): AVX2 is enabled at compile time; the loads are the caller's.
     unsafe {
+        // `Real` is f64 or f32, told apart by size.
         let load = |q: usize| -> __m256d {
             let v = if std::mem::size_of::<T>() == 8 {
                 _mm256_loadu_pd(p[q] as *const f64)
