@@ -88,9 +88,9 @@ enum Cmd {
         /// What to time
         #[arg(value_enum, default_value = "lbm")]
         what: BenchWhat,
-        /// Box size NXxNYxNZ
-        #[arg(long, default_value = "100x100x160")]
-        size: String,
+        /// Box size NXxNYxNZ (lbm: default 100x100x160; step and ibm: replaces the preset's box)
+        #[arg(long)]
+        size: Option<String>,
         /// Preset for `step` and `ibm` (default: the built-in default preset for `step`, paper-ht45-s for `ibm`)
         #[arg(long)]
         preset: Option<String>,
@@ -285,9 +285,40 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     .map(|n| n.get())
                     .unwrap_or(1)
             });
+            // A flag the chosen figure does not use is refused, not silently ignored.
+            let unused = match what {
+                BenchWhat::Lbm => preset.is_some().then_some("--preset"),
+                BenchWhat::Membrane => [
+                    (size.is_some(), "--size"),
+                    (preset.is_some(), "--preset"),
+                    (!common.set.is_empty(), "--set"),
+                ]
+                .into_iter()
+                .find_map(|(given, flag)| given.then_some(flag)),
+                BenchWhat::Step | BenchWhat::Ibm => None,
+            };
+            if let Some(flag) = unused {
+                return Err(AppError::BadInput(format!(
+                    "{flag} does not apply to `bench {}`: {}",
+                    what.to_possible_value().map_or(String::new(), |v| v.get_name().to_owned()),
+                    match what {
+                        BenchWhat::Lbm => "it times the fluid alone (give the box with --size, fluid keys with --set)",
+                        _ => "it times the membrane forces of the paper's heaviest load (917 cells x 812 vertices) against a fluid step on 100x100x160, and neither can be changed",
+                    }
+                )));
+            }
+            // For step and ibm, --size replaces the preset's box (as --set box.size would).
+            let overrides = |common: &Common| -> Result<Vec<Override>, AppError> {
+                let mut o = overrides(common)?;
+                if let (Some(s), BenchWhat::Step | BenchWhat::Ibm) = (&size, what) {
+                    let [nx, ny, nz] = parse_size(s)?;
+                    o.insert(0, Override::parse(&format!("box.size=[{nx},{ny},{nz}]"))?);
+                }
+                Ok(o)
+            };
             match what {
                 BenchWhat::Lbm => {
-                    let size = parse_size(&size)?;
+                    let size = parse_size(size.as_deref().unwrap_or("100x100x160"))?;
                     let mut params = rheoscope::fluid::FluidParams::default();
                     if !common.set.is_empty() {
                         // Fluid keys only: reuse the preset validation on a fluid-only scene.

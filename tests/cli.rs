@@ -110,6 +110,23 @@ fn missing_preset_and_bad_size_exit_2() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+    // A bench flag that the chosen figure does not use is refused, not ignored.
+    for args in [
+        ["bench", "membrane", "--size", "10x10x10"],
+        ["bench", "membrane", "--set", "fluid.tau=0.8"],
+        ["bench", "lbm", "--preset", "suspension"],
+    ] {
+        let out = rheoscope().args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!(
+                "{} does not apply to `bench {}`",
+                args[2], args[1]
+            )),
+            "{args:?}: {err}"
+        );
+    }
 }
 
 #[test]
@@ -263,4 +280,27 @@ fn bench_ibm_and_step_report_the_interface_keys() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`bench ibm` needs cells"));
+    // --size replaces the preset's box.
+    let out = rheoscope()
+        .args([
+            "bench",
+            "ibm",
+            "--preset",
+            "suspension",
+            "--size",
+            "30x30x32",
+            "--steps",
+            "1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["size"], serde_json::json!([30, 30, 32]));
 }
