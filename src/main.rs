@@ -96,9 +96,9 @@ enum Cmd {
         preset: Option<String>,
         #[command(flatten)]
         common: Common,
-        /// Steps per timed repetition
-        #[arg(long, default_value_t = 20)]
-        steps: usize,
+        /// Steps per timed repetition (default 20; not for membrane)
+        #[arg(long)]
+        steps: Option<usize>,
         /// Threads for the all-threads figure (default: all cores)
         #[arg(long)]
         threads: Option<usize>,
@@ -290,6 +290,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 BenchWhat::Lbm => preset.is_some().then_some("--preset"),
                 BenchWhat::Membrane => [
                     (size.is_some(), "--size"),
+                    (steps.is_some(), "--steps"),
                     (preset.is_some(), "--preset"),
                     (!common.set.is_empty(), "--set"),
                 ]
@@ -307,6 +308,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     }
                 )));
             }
+            let steps = steps.unwrap_or(20);
             // For step and ibm, --size replaces the preset's box (as --set box.size would).
             let overrides = |common: &Common| -> Result<Vec<Override>, AppError> {
                 let mut o = overrides(common)?;

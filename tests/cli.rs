@@ -114,6 +114,7 @@ fn missing_preset_and_bad_size_exit_2() {
     for args in [
         ["bench", "membrane", "--size", "10x10x10"],
         ["bench", "membrane", "--set", "fluid.tau=0.8"],
+        ["bench", "membrane", "--steps", "3"],
         ["bench", "lbm", "--preset", "suspension"],
     ] {
         let out = rheoscope().args(args).output().unwrap();
