@@ -310,11 +310,16 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             }
             let steps = steps.unwrap_or(20);
             // For step and ibm, --size replaces the preset's box (as --set box.size would).
-            let overrides = |common: &Common| -> Result<Vec<Override>, AppError> {
+            let bench_overrides = |common: &Common| -> Result<Vec<Override>, AppError> {
                 let mut o = overrides(common)?;
                 if let (Some(s), BenchWhat::Step | BenchWhat::Ibm) = (&size, what) {
+                    if o.iter().any(|o| o.key == "box.size") {
+                        return Err(AppError::BadInput(
+                            "--size and --set box.size both give the box; give one".into(),
+                        ));
+                    }
                     let [nx, ny, nz] = parse_size(s)?;
-                    o.insert(0, Override::parse(&format!("box.size=[{nx},{ny},{nz}]"))?);
+                    o.push(Override::parse(&format!("box.size=[{nx},{ny},{nz}]"))?);
                 }
                 Ok(o)
             };
@@ -406,7 +411,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     let preset = preset.unwrap_or_else(|| DEFAULT_PRESET.into());
                     let r = rheoscope::bench::step(
                         &preset,
-                        &overrides(&common)?,
+                        &bench_overrides(&common)?,
                         steps.max(1),
                         threads,
                     )
@@ -441,9 +446,13 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 }
                 BenchWhat::Ibm => {
                     let preset = preset.unwrap_or_else(|| "paper-ht45-s".into());
-                    let r =
-                        rheoscope::bench::ibm(&preset, &overrides(&common)?, steps.max(1), threads)
-                            .map_err(AppError::BadInput)?;
+                    let r = rheoscope::bench::ibm(
+                        &preset,
+                        &bench_overrides(&common)?,
+                        steps.max(1),
+                        threads,
+                    )
+                    .map_err(AppError::BadInput)?;
                     if json {
                         println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
                     } else {
