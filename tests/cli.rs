@@ -232,25 +232,7 @@ fn check_estimates_time_and_memory() {
 #[test]
 fn bench_ibm_and_step_report_the_interface_keys() {
     for what in ["ibm", "step"] {
-        let out = rheoscope()
-            .args([
-                "bench",
-                what,
-                "--preset",
-                "suspension",
-                "--steps",
-                "2",
-                "--json",
-            ])
-            .output()
-            .unwrap();
-        assert_eq!(
-            out.status.code(),
-            Some(0),
-            "bench {what}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let j = bench_json(&[what, "--preset", "suspension", "--steps", "2"]);
         for key in [
             "mlups",
             "mlups_1t",
@@ -282,26 +264,31 @@ fn bench_ibm_and_step_report_the_interface_keys() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`bench ibm` needs cells"));
     // --size replaces the preset's box.
+    let j = bench_json(&[
+        "ibm",
+        "--preset",
+        "suspension",
+        "--size",
+        "30x30x32",
+        "--steps",
+        "1",
+    ]);
+    assert_eq!(j["size"], serde_json::json!([30, 30, 32]));
+}
+
+/// `rheoscope bench ARGS… --json`, which must succeed, as parsed JSON.
+fn bench_json(args: &[&str]) -> serde_json::Value {
     let out = rheoscope()
-        .args([
-            "bench",
-            "ibm",
-            "--preset",
-            "suspension",
-            "--size",
-            "30x30x32",
-            "--steps",
-            "1",
-            "--json",
-        ])
+        .arg("bench")
+        .args(args)
+        .arg("--json")
         .output()
         .unwrap();
     assert_eq!(
         out.status.code(),
         Some(0),
-        "{}",
+        "bench {args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(j["size"], serde_json::json!([30, 30, 32]));
+    serde_json::from_slice(&out.stdout).unwrap()
 }
