@@ -19,7 +19,9 @@
 //! which makes the four gradients sum to zero (translation) and their moments vanish (rotation).
 //! None of these expressions involves θ itself, so the gradient stays exact near θ = ±π; the
 //! energy uses θ − θ^eq wrapped into (−π, π], which moves the atan2 branch cut to where the edge
-//! is folded by π away from its rest angle.
+//! is folded by π away from its rest angle. The force sweeps take θ − θ^eq directly as the angle
+//! of (x, y) rotated by −θ^eq ([`angle_diff`]), which is already wrapped and, near rest, a short
+//! polynomial.
 
 use super::mesh::{cross, dot, fma, scale, sub};
 use serde::{Deserialize, Serialize};
@@ -108,6 +110,70 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
     let r = if x < 0.0 { PI + 2.0 * MOREBITS - r } else { r };
     (r.copysign(y), rs * dq)
 }
+
+/// θ − θ^eq in (−π, π] and 1/`s` (`s` > 0) for θ = atan2(y, x), given cos θ^eq and
+/// sin θ^eq: (x, y) rotated by −θ^eq is (x', y') with θ − θ^eq = atan2(y', x'), already
+/// wrapped. The bending sweep's angles stay near their rest values, so usually |y'| ≤ T x'
+/// ([`ANGLE_SMALL_T`]) and atan(t), t = y'/x', is the odd polynomial t + t³ p(t²) of
+/// [`ANGLE_SMALL_C`] (a least-squares fit on Chebyshev nodes, within 0.6 ulp on |t| ≤ T): a
+/// third of the general atan2's work. Otherwise (folded edges, or x' out of the range where
+/// 1/(x' s) is safe) the general [`atan2_inv`] of (y', x'). [`small_angle`] says which.
+#[inline(always)]
+pub fn angle_diff(y: f64, x: f64, s: f64, cos_eq: f64, sin_eq: f64) -> (f64, f64) {
+    let (xr, yr) = rotate(y, x, cos_eq, sin_eq);
+    if small_angle(yr, xr, s) {
+        small_atan(yr, xr, s)
+    } else {
+        atan2_inv(yr, xr, s)
+    }
+}
+
+/// (x', y') = (x, y) rotated by −θ^eq: x' = x cos + y sin, y' = y cos − x sin (each a product
+/// and one fused multiply-add, as the vector kernels do it).
+#[inline(always)]
+pub(crate) fn rotate(y: f64, x: f64, cos_eq: f64, sin_eq: f64) -> (f64, f64) {
+    (fma(y, sin_eq, x * cos_eq), fma(-x, sin_eq, y * cos_eq))
+}
+
+/// Whether [`angle_diff`] takes the polynomial: |y'| ≤ T x' and x' s within about 2^±900, so
+/// that 1/(x' s) is a normal number. A NaN fails the test and goes to the general path.
+#[inline(always)]
+pub(crate) fn small_angle(yr: f64, xr: f64, s: f64) -> bool {
+    let xs = xr * s;
+    yr.abs() <= ANGLE_SMALL_T * xr && (ANGLE_XS_RANGE[0]..=ANGLE_XS_RANGE[1]).contains(&xs)
+}
+
+/// The polynomial branch of [`angle_diff`]: with r = 1/(x' s), t = y' s r and 1/s = x' r.
+#[inline(always)]
+pub(crate) fn small_atan(yr: f64, xr: f64, s: f64) -> (f64, f64) {
+    let r = 1.0 / (xr * s);
+    let t = yr * (s * r);
+    let u = t * t;
+    let c = ANGLE_SMALL_C;
+    let mut p = c[c.len() - 1];
+    for &ck in c[..c.len() - 1].iter().rev() {
+        p = fma(p, u, ck);
+    }
+    (fma(t * u, p, t), xr * r)
+}
+
+/// Bound T on |y'|/x' of [`angle_diff`]'s polynomial: |θ − θ^eq| ≤ atan 0.4 ≈ 21.8°.
+pub(crate) const ANGLE_SMALL_T: f64 = 0.4;
+/// Range of x' s in which [`angle_diff`] divides directly.
+pub(crate) const ANGLE_XS_RANGE: [f64; 2] = [1.2e-271, 8.4e270];
+/// p(u) of atan t = t + t u p(u), u = t², on |t| ≤ 0.4, constant term first.
+pub(crate) const ANGLE_SMALL_C: [f64; 10] = [
+    -0.333_333_333_333_316_2,
+    0.199_999_999_994_811_83,
+    -0.142_857_142_308_016_85,
+    0.111_111_082_201_449_47,
+    -0.090_908_212_403_791_77,
+    0.076_906_466_923_572_92,
+    -0.066_464_071_190_205_61,
+    0.057_215_438_043_516_24,
+    -0.044_467_686_066_769_07,
+    0.022_381_618_046_698_77,
+];
 
 /// Cephes' π/2 − fl(π/2), added back to the reduced-argument constants (π/4, π/2, π).
 pub(crate) const ATAN_MOREBITS: f64 = 6.123_233_995_736_766e-17;

@@ -23,7 +23,8 @@
 
 use super::area::AreaParams;
 use super::bending::{
-    atan2_inv, dihedral_angle, wrap_angle, BendingParams, ATAN_MOREBITS, ATAN_P, ATAN_Q,
+    angle_diff, dihedral_angle, BendingParams, ANGLE_SMALL_C, ANGLE_SMALL_T, ANGLE_XS_RANGE,
+    ATAN_MOREBITS, ATAN_P, ATAN_Q,
 };
 use super::mesh::{cross_f, dot_f, sub, Mesh};
 use super::neohookean::NeoHookeanParams;
@@ -153,7 +154,8 @@ impl EnergyBreakdown {
 ///
 /// Internally the triangles are renumbered and their corners rotated (orientation kept) so that
 /// every triangle owns one or two of its edges (E = 3T/2 on a closed mesh): edge slot j < T is
-/// triangle j's edge v0 → v1, slot T + j (j < `n_pair`) triangle j's edge v2 → v0. The bending
+/// triangle j's edge v0 → v1, slot T + j (for the first triangles, which own two) triangle
+/// j's edge v2 → v0. The bending
 /// sweep then reads one normal and the edge vector of each edge contiguously from the normal
 /// sweep's cache and gathers only the neighbour's normal. The public mesh order (triangles,
 /// edges, rest angles) is unchanged.
@@ -176,14 +178,11 @@ pub struct CellModel {
     edge_v: [Vec<u32>; 4],
     /// The internal triangles' vertices as structure of arrays (v0, v1, v2).
     tri_v: [Vec<u32>; 3],
-    /// Number of triangles owning two edges (the first `n_pair` internal triangles).
-    n_pair: usize,
     /// Rest dihedral angles in mesh edge order.
     theta_eq: Vec<f64>,
-    /// Rest dihedral angles per edge slot.
-    slot_theta: Vec<f64>,
-    /// Per edge slot: the vertex d of the neighbour triangle (b, a, d).
-    slot_d: Vec<u32>,
+    /// cos θ^eq and sin θ^eq per edge slot (`bending::angle_diff` rotates by −θ^eq).
+    slot_cos: Vec<f64>,
+    slot_sin: Vec<f64>,
     area0: f64,
     volume0: f64,
 }
@@ -311,8 +310,8 @@ impl CellModel {
         let ne = reference.edges.len();
         let mut slot_of = vec![u32::MAX; ne];
         let mut edge_v: [Vec<u32>; 4] = Default::default();
-        let mut slot_theta = Vec::with_capacity(ne);
-        let mut slot_d = Vec::with_capacity(ne);
+        let mut slot_cos = Vec::with_capacity(ne);
+        let mut slot_sin = Vec::with_capacity(ne);
         let slots = (0..nt)
             .map(|j| (j, 0, 1))
             .chain((0..n_pair).map(|j| (j, 2, 0)));
@@ -332,15 +331,11 @@ impl CellModel {
             {
                 edge_v[k].push(v);
             }
-            slot_theta.push(theta_eq[i]);
-            slot_d.push(if other == e.tri[0] {
-                e.opp[0]
-            } else {
-                e.opp[1]
-            });
+            slot_cos.push(theta_eq[i].cos());
+            slot_sin.push(theta_eq[i].sin());
             slot_of[i] = s as u32;
         }
-        assert_eq!(slot_theta.len(), ne, "E = 3T/2 on a closed mesh");
+        assert_eq!(slot_cos.len(), ne, "E = 3T/2 on a closed mesh");
         let slot = |a: u32, b: u32| slot_of[edge_of(a, b)];
         let tri_edges = tri
             .iter()
@@ -357,10 +352,9 @@ impl CellModel {
             tri_ref,
             tri_edges,
             edges,
-            n_pair,
             theta_eq,
-            slot_theta,
-            slot_d,
+            slot_cos,
+            slot_sin,
             area0: 0.0,
             volume0: 0.0,
         };
@@ -421,9 +415,9 @@ impl CellModel {
     /// triangle's corners along its normal with weights built from the q of its three edges —
     /// as five scalars per triangle from a branch-free vectorised loop over a block, then
     /// scatter-added into per-vertex padded accumulators (see `force_sweep`). Where the CPU has
-    /// AVX-512, sweep (1) runs as an eight-lane kernel with the gathers in registers that also
-    /// does sweep (2) for the edges owned by its triangles (all but the tails); where it has
-    /// AVX2, sweeps (1) and (2) run as four-lane kernels with the same bits as the portable loops.
+    /// AVX-512, sweep (1) runs as an eight-lane kernel with the gathers in registers; where it
+    /// has AVX2, sweeps (1) and (2) run as four-lane kernels with the same bits as the portable
+    /// loops (sweep (2) also on AVX-512 CPUs).
     pub fn forces(&self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         assert_eq!(x.len(), self.n_vertices, "positions of one cell expected");
         assert_eq!(f.len(), self.n_vertices, "forces of one cell expected");
@@ -442,8 +436,7 @@ impl CellModel {
             let mut xs = std::mem::take(&mut s.xs);
             load_positions(&mut xs, x);
             let x = &xs[..];
-            // Edge vectors and normals for all terms, the totals A and V for the penalties (and
-            // in the vector kernel, most of the bending).
+            // Edge vectors and normals for all terms, the totals A and V for the penalties.
             let (a, v) = self.normal_sweep_with(x, s, true);
             let (mut energy, tension, pressure) = self.penalties(a, v);
             if on[3] {
@@ -495,42 +488,25 @@ impl CellModel {
     /// triangle and returns (area, volume), the volume as Σ_t (x_0 − x_ref)·N_t/6 with x_ref the cell's first
     /// vertex.
     fn normal_sweep(&self, x: &[Acc], s: &mut Scratch) -> (f64, f64) {
-        self.normal_sweep_fused(x, s, true, false)
+        self.normal_sweep_with(x, s, true)
     }
 
-    /// `normal_sweep`, with a vector kernel where `simd` and the CPU allow (else portable);
-    /// with bending on, the kernel also does the bending sweep of the edges its triangles own.
+    /// `normal_sweep`, with a vector kernel where `simd` and the CPU allow (else portable).
     fn normal_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> (f64, f64) {
-        self.normal_sweep_fused(x, s, simd, self.params.kappa_b != 0.0)
-    }
-
-    /// `normal_sweep_with`, the bending part of the kernel only if `bend`.
-    fn normal_sweep_fused(&self, x: &[Acc], s: &mut Scratch, simd: bool, bend: bool) -> (f64, f64) {
         let xr = x[0].0;
         let last = x.len() - 1;
         let nt = self.tri.len();
         let mut acc_a = [0.0; LANES];
         let mut acc_v = [0.0; LANES];
         let mut start = 0;
-        s.bend = ([0.0; LANES], [0, 0]);
         #[cfg(target_arch = "x86_64")]
         if simd && has_avx512() {
-            let kb = 3f64.sqrt() * self.params.kappa_b;
-            let edges = BendEdges {
-                d: &self.slot_d,
-                theta_eq: &self.slot_theta,
-                n_pair: self.n_pair,
-                kb,
-            };
             // SAFETY: the CPU supports the kernel's target features (checked above).
-            (acc_a, acc_v, start) =
-                unsafe { normal_avx512(x, &self.tri_v, bend.then_some(edges), s) };
+            (acc_a, acc_v, start) = unsafe { normal_avx512(x, &self.tri_v, s) };
         } else if simd && has_avx2() {
             // SAFETY: the CPU supports the kernel's target features (checked here).
             (acc_a, acc_v, start) = unsafe { normal_avx2(x, &self.tri_v, s) };
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = bend;
         #[cfg(not(target_arch = "x86_64"))]
         let _ = simd;
         let [t0, t1, t2] = &self.tri_v;
@@ -581,20 +557,12 @@ impl CellModel {
     fn bending_sweep_with(&self, x: &[Acc], s: &mut Scratch, simd: bool) -> f64 {
         let kb = 3f64.sqrt() * self.params.kappa_b;
         let nt = self.tri.len();
-        let ne = self.slot_theta.len();
+        let ne = self.slot_cos.len();
         let mut acc = [0.0; LANES];
         // Slots of the edges v0 → v1 and of the edges v2 → v0 left to the portable loop.
-        let mut rest = [0..nt, nt..ne];
+        let rest = [0..nt, nt..ne];
         #[cfg(target_arch = "x86_64")]
-        if simd && has_avx512() {
-            // The normal kernel did the first slots of both kinds (see `normal_avx512`).
-            let (e, [da, db]) = s.bend;
-            acc = e;
-            rest[0].start += da.min(nt);
-            rest[1].start += db.min(ne - nt);
-        }
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = simd && !has_avx512() && has_avx2();
+        let avx2 = simd && has_avx2();
         #[cfg(not(target_arch = "x86_64"))]
         let _ = simd;
         // Each kind of slot whole (vector steps, then its tail) before the next, so that every
@@ -609,7 +577,7 @@ impl CellModel {
                         x,
                         nrm,
                         &self.edge_v,
-                        &self.slot_theta,
+                        [&self.slot_cos, &self.slot_sin],
                         q,
                         r.clone(),
                         kb,
@@ -652,7 +620,7 @@ impl CellModel {
                     n2[k][j] = nb[k];
                 }
             }
-            let th0 = &self.slot_theta[r.clone()];
+            let (ceq, seq) = (&self.slot_cos[r.clone()], &self.slot_sin[r.clone()]);
             let q = &mut s.q[r];
             for j in 0..n {
                 let e = [ev[0][j], ev[1][j], ev[2][j]];
@@ -660,8 +628,8 @@ impl CellModel {
                 let c = [n2[0][j], n2[1][j], n2[2][j]];
                 // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
                 let l = dot_f(e, e).sqrt();
-                let (th, il) = atan2_inv(dot_f(cross_f(a, c), e), dot_f(a, c) * l, l);
-                let d = wrap_angle(th - th0[j]);
+                let (d, il) =
+                    angle_diff(dot_f(cross_f(a, c), e), dot_f(a, c) * l, l, ceq[j], seq[j]);
                 let kd = kb * d;
                 en[j] = kd * d;
                 q[j] = 2.0 * kd * il;
@@ -754,7 +722,7 @@ impl CellModel {
             if BEND {
                 // The edge v0 → v1 of triangle j is slot j (contiguous); the other two are
                 // gathered (clamped: the slots are below the edge count by construction).
-                let q = &s.q[..self.slot_theta.len()];
+                let q = &s.q[..self.slot_cos.len()];
                 let lastq = q.len().saturating_sub(1);
                 qe[0][..n].copy_from_slice(&q[r.clone()]);
                 for (j, te) in tedges.iter().enumerate() {
@@ -1012,18 +980,56 @@ fn atan2_inv4(
     (th, _mm256_mul_pd(rs, dq))
 }
 
-/// `wrap_angle` on four lanes (selects as blends): the same bits.
+/// `bending::angle_diff` on four lanes, operation for operation: the same bits. The
+/// polynomial when every lane is in its range, the general `atan2_inv4` when none is, and
+/// both, blended lane by lane, for a mixed vector.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn wrap4(d: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
+fn angle_diff4(
+    y: std::arch::x86_64::__m256d,
+    x: std::arch::x86_64::__m256d,
+    s: std::arch::x86_64::__m256d,
+    cos_eq: std::arch::x86_64::__m256d,
+    sin_eq: std::arch::x86_64::__m256d,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
     use std::arch::x86_64::*;
-    use std::f64::consts::PI;
     let c = |v: f64| _mm256_set1_pd(v);
-    let hi = _mm256_cmp_pd::<_CMP_GT_OQ>(d, c(PI));
-    let lo = _mm256_cmp_pd::<_CMP_LE_OQ>(d, c(-PI));
-    let w = _mm256_blendv_pd(d, _mm256_sub_pd(d, c(2.0 * PI)), hi);
-    _mm256_blendv_pd(w, _mm256_add_pd(d, c(2.0 * PI)), lo)
+    let xr = _mm256_fmadd_pd(y, sin_eq, _mm256_mul_pd(x, cos_eq));
+    let yr = _mm256_fnmadd_pd(x, sin_eq, _mm256_mul_pd(y, cos_eq));
+    let xs = _mm256_mul_pd(xr, s);
+    let ay = _mm256_andnot_pd(c(-0.0), yr);
+    let ok = _mm256_and_pd(
+        _mm256_cmp_pd::<_CMP_LE_OQ>(ay, _mm256_mul_pd(c(ANGLE_SMALL_T), xr)),
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GE_OQ>(xs, c(ANGLE_XS_RANGE[0])),
+            _mm256_cmp_pd::<_CMP_LE_OQ>(xs, c(ANGLE_XS_RANGE[1])),
+        ),
+    );
+    let mask = _mm256_movemask_pd(ok);
+    if mask == 0 {
+        return atan2_inv4(yr, xr, s);
+    }
+    let r = _mm256_div_pd(c(1.0), xs);
+    let t = _mm256_mul_pd(yr, _mm256_mul_pd(s, r));
+    let u = _mm256_mul_pd(t, t);
+    let k = ANGLE_SMALL_C;
+    let mut p = c(k[k.len() - 1]);
+    for &ck in k[..k.len() - 1].iter().rev() {
+        p = _mm256_fmadd_pd(p, u, c(ck));
+    }
+    let small = (
+        _mm256_fmadd_pd(_mm256_mul_pd(t, u), p, t),
+        _mm256_mul_pd(xr, r),
+    );
+    if mask == 0xf {
+        return small;
+    }
+    let (d, il) = atan2_inv4(yr, xr, s);
+    (
+        _mm256_blendv_pd(d, small.0, ok),
+        _mm256_blendv_pd(il, small.1, ok),
+    )
 }
 
 /// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
@@ -1101,7 +1107,7 @@ unsafe fn normal_avx2(
 
 /// The portable bending loop (see `CellModel::bending_portable`) over the first ⌊len/8⌋·8 of
 /// the edge `slots`, four per step with AVX2: the edge vectors and both normals transposed in
-/// registers, `atan2_inv4`, the energies added into `acc` (slot `slots.start` + i in lane
+/// registers, `angle_diff4`, the energies added into `acc` (slot `slots.start` + i in lane
 /// i mod 8, as the portable loop). Operation for operation the portable loop: the same bits.
 /// Returns the number of slots done.
 ///
@@ -1116,7 +1122,7 @@ unsafe fn bending_avx2(
     x: &[Acc],
     nrm: &[Acc],
     edge_v: &[Vec<u32>; 4],
-    theta_eq: &[f64],
+    [cos_eq, sin_eq]: [&[f64]; 2],
     q: &mut [f64],
     slots: std::ops::Range<usize>,
     kb: f64,
@@ -1126,7 +1132,7 @@ unsafe fn bending_avx2(
     let end = edge_v
         .iter()
         .map(|v| v.len())
-        .chain([slots.end, theta_eq.len(), q.len()])
+        .chain([slots.end, cos_eq.len(), sin_eq.len(), q.len()])
         .min()
         .unwrap_or(0);
     let n8 = end.saturating_sub(slots.start) / 8 * 8;
@@ -1159,8 +1165,13 @@ unsafe fn bending_avx2(
         let (a, b) = (nt(ta), nt(tb));
         // θ = atan2((N1 × N2)·e, |e| N1·N2), with 1/|e| from atan2's reciprocal.
         let l = _mm256_sqrt_pd(dot4(&e, &e));
-        let (th, il) = atan2_inv4(dot4(&cross4(&a, &b), &e), _mm256_mul_pd(dot4(&a, &b), l), l);
-        let d = wrap4(_mm256_sub_pd(th, _mm256_loadu_pd(theta_eq.as_ptr().add(j))));
+        let (d, il) = angle_diff4(
+            dot4(&cross4(&a, &b), &e),
+            _mm256_mul_pd(dot4(&a, &b), l),
+            l,
+            _mm256_loadu_pd(cos_eq.as_ptr().add(j)),
+            _mm256_loadu_pd(sin_eq.as_ptr().add(j)),
+        );
         let kd = _mm256_mul_pd(c(kb), d);
         en[h] = _mm256_add_pd(en[h], _mm256_mul_pd(kd, d));
         let qv = _mm256_mul_pd(_mm256_mul_pd(c(2.0), kd), il);
@@ -1171,110 +1182,11 @@ unsafe fn bending_avx2(
     n8
 }
 
-/// What the normal kernel needs for the bending of the edges its triangles own: per edge slot
-/// the vertex d of the neighbour triangle (b, a, d) and θ^eq, the number of triangles owning
-/// two edges, and √3 κ_B.
-#[cfg(target_arch = "x86_64")]
-struct BendEdges<'a> {
-    d: &'a [u32],
-    theta_eq: &'a [f64],
-    n_pair: usize,
-    kb: f64,
-}
-
-/// Bending of eight edges with AVX-512: from y = (N1 × N2)·e, |e|² and N1·N2, the energies
-/// √3 κ_B (θ − θ^eq)² added into `eacc`, and q = 2√3 κ_B (θ − θ^eq)/|e| returned. 1/|e| and the
-/// atan2 reciprocal come from the 14-bit estimates refined by two Newton steps (relative error
-/// ~1e-16, as the divisions) instead of the divider; the atan2 is that of `bending::atan2_inv`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-#[inline]
-fn bend8(
-    y: std::arch::x86_64::__m512d,
-    l2: std::arch::x86_64::__m512d,
-    n1n2: std::arch::x86_64::__m512d,
-    theta_eq: std::arch::x86_64::__m512d,
-    kb: f64,
-    eacc: &mut std::arch::x86_64::__m512d,
-) -> std::arch::x86_64::__m512d {
-    use std::arch::x86_64::*;
-    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    const MOREBITS: f64 = ATAN_MOREBITS;
-    let c = |v: f64| _mm512_set1_pd(v);
-    let [p0, p1, p2, p3, p4] = ATAN_P.map(c);
-    let [q0, q1, q2, q3, q4] = ATAN_Q.map(c);
-    let sign = _mm512_castpd_si512(c(-0.0));
-    // 1/|e| by two Newton steps from the estimate: il ← il (3/2 − (l2/2) il²).
-    let h = _mm512_mul_pd(c(0.5), l2);
-    let mut il = _mm512_rsqrt14_pd(l2);
-    for _ in 0..2 {
-        il = _mm512_mul_pd(il, _mm512_fnmadd_pd(h, _mm512_mul_pd(il, il), c(1.5)));
-    }
-    let xx = _mm512_mul_pd(n1n2, _mm512_mul_pd(l2, il));
-    // atan2(y, xx) as in `atan2_inv`, selects as masks.
-    let ax = _mm512_abs_pd(xx);
-    let ay = _mm512_abs_pd(y);
-    let swap = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(ay, ax);
-    let num = _mm512_mask_blend_pd(swap, ay, ax);
-    let den = _mm512_mask_blend_pd(swap, ax, ay);
-    let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(den, c(0.0));
-    let den = _mm512_mask_blend_pd(zero, den, c(1.0));
-    let ex = _mm512_sub_pd(c(0.0), _mm512_getexp_pd(den));
-    let num = _mm512_scalef_pd(num, ex);
-    let den = _mm512_scalef_pd(den, ex);
-    let big = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(num, _mm512_mul_pd(c(0.66), den));
-    let n = _mm512_mask_blend_pd(big, num, _mm512_sub_pd(num, den));
-    let d = _mm512_mask_blend_pd(big, den, _mm512_add_pd(num, den));
-    let base = _mm512_maskz_mov_pd(big, c(FRAC_PI_4 + 0.5 * MOREBITS));
-    let u = _mm512_mul_pd(n, n);
-    let w = _mm512_mul_pd(d, d);
-    let w2 = _mm512_mul_pd(w, w);
-    let w3 = _mm512_mul_pd(w2, w);
-    let w4 = _mm512_mul_pd(w2, w2);
-    let w5 = _mm512_mul_pd(w4, w);
-    let ph = _mm512_fmadd_pd(p3, w, _mm512_mul_pd(p4, u));
-    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p2, w2));
-    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p1, w3));
-    let ph = _mm512_fmadd_pd(ph, u, _mm512_mul_pd(p0, w4));
-    let qh = _mm512_fmadd_pd(q4, w, u);
-    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q3, w2));
-    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q2, w3));
-    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q1, w4));
-    let qh = _mm512_fmadd_pd(qh, u, _mm512_mul_pd(q0, w5));
-    let dq = _mm512_mul_pd(d, qh);
-    // 1/dq by two Newton steps from the estimate: rs ← rs (2 − dq rs).
-    let mut rs = _mm512_rcp14_pd(dq);
-    for _ in 0..2 {
-        rs = _mm512_mul_pd(rs, _mm512_fnmadd_pd(dq, rs, c(2.0)));
-    }
-    let r = _mm512_fmadd_pd(_mm512_mul_pd(n, _mm512_fmadd_pd(u, ph, qh)), rs, base);
-    let r = _mm512_mask_sub_pd(r, swap, c(FRAC_PI_2 + MOREBITS), r);
-    let neg = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(xx, c(0.0));
-    let r = _mm512_mask_sub_pd(r, neg, c(PI + 2.0 * MOREBITS), r);
-    let th = _mm512_castsi512_pd(_mm512_or_si512(
-        _mm512_castpd_si512(r),
-        _mm512_and_si512(_mm512_castpd_si512(y), sign),
-    ));
-    // d = θ − θ^eq wrapped into (−π, π].
-    let dth = _mm512_sub_pd(th, theta_eq);
-    let hi = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(dth, c(PI));
-    let lo = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(dth, c(-PI));
-    let dth = _mm512_mask_sub_pd(dth, hi, dth, c(2.0 * PI));
-    let dth = _mm512_mask_add_pd(dth, lo, dth, c(2.0 * PI));
-    let kd = _mm512_mul_pd(c(kb), dth);
-    *eacc = _mm512_fmadd_pd(kd, dth, *eacc);
-    _mm512_mul_pd(_mm512_mul_pd(c(2.0), kd), il)
-}
-
 /// The normal sweep (see `CellModel::normal_sweep_with`) over the first ⌊nt/8⌋·8 triangles,
 /// eight per step with AVX-512: vertex gathers into registers, 1/|N| from the 14-bit estimate
 /// refined by two Newton steps instead of a square root and a division, the normals transposed
-/// into their padded slots, and the area and volume sums kept in registers. With `bend`, the
-/// same step does the bending of the edges these triangles own (slot j: edge v0 → v1 of
-/// triangle j; slot T + j for j below the pairs: edge v2 → v0): the own normal and edge vector
-/// are at hand, the neighbour's normal N2 = (x_d − x_a) × e comes from one more vertex gather,
-/// and q goes to `s.q`, the energy's lane sums and the slots done to `s.bend`. Returns the
-/// eight lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
+/// into their padded slots, and the area and volume sums kept in registers. Returns the eight
+/// lane sums of |N| and of (x_0 − x_ref)·N, and the number of triangles done.
 ///
 /// # Safety
 /// The CPU must support AVX-512F, AVX2 and FMA. Every vertex index is clamped to `x` before a
@@ -1285,17 +1197,11 @@ fn bend8(
 unsafe fn normal_avx512(
     x: &[Acc],
     tri_v: &[Vec<u32>; 3],
-    bend: Option<BendEdges>,
     s: &mut Scratch,
 ) -> ([f64; LANES], [f64; LANES], usize) {
     use std::arch::x86_64::*;
     let Scratch {
-        metric,
-        nrm,
-        rn,
-        q,
-        bend: bend_out,
-        ..
+        metric, nrm, rn, ..
     } = s;
     let nt = tri_v
         .iter()
@@ -1308,19 +1214,6 @@ unsafe fn normal_avx512(
     if n8 == 0 || x.is_empty() {
         return ([0.0; LANES], [0.0; LANES], 0);
     }
-    // Pass A (slots 0..n8) needs d, θ^eq and q up to n8; pass B (slots T..T + np8) up to T + np8.
-    let (bend, np8) = match bend {
-        Some(b) if b.d.len().min(b.theta_eq.len()).min(q.len()) >= n8 => {
-            let room =
-                b.d.len()
-                    .min(b.theta_eq.len())
-                    .min(q.len())
-                    .saturating_sub(nt);
-            let np8 = b.n_pair.min(room).min(n8) / 8 * 8;
-            (Some(b), np8)
-        }
-        _ => (None, 0),
-    };
     let c = |v: f64| _mm512_set1_pd(v);
     let xp = x.as_ptr() as *const f64;
     let np = nrm.as_mut_ptr() as *mut f64;
@@ -1354,25 +1247,6 @@ unsafe fn normal_avx512(
         ]
     };
     let sub = |a: &[__m512d; 3], b: &[__m512d; 3]| [0, 1, 2].map(|k| _mm512_sub_pd(a[k], b[k]));
-    // Bending of eight edges a → b of the triangles with edge vectors e1, e2 and normal
-    // N1 = e1 × e2, from w = x_a − x_d (d the neighbour's third vertex, N2 = (x_d − x_a) × e):
-    // by (p × r)·(s × t) = (p·s)(r·t) − (p·t)(r·s) and e·N1 = 0,
-    // y = (N1 × N2)·e = |e|² w·N1 and N1·N2 = c1 e1·w + c2 e2·w with (c1, c2) = (−g12, g11)
-    // for e = e1 and (g22, −g12) for e = −e2; |e|² = l2. q stored at slot j.
-    let mut eacc = _mm512_setzero_pd();
-    let mut edge8 = |b: &BendEdges,
-                     j: usize,
-                     xa: &[__m512d; 3],
-                     l2: __m512d,
-                     (c1, c2): (__m512d, __m512d),
-                     [e1, e2, n1]: [&[__m512d; 3]; 3]| {
-        let w = sub(xa, &gather3(ld(b.d, j)));
-        let y = _mm512_mul_pd(l2, dot(&w, n1));
-        let n1n2 = _mm512_fmadd_pd(c1, dot(&w, e1), _mm512_mul_pd(c2, dot(&w, e2)));
-        let th0 = _mm512_loadu_pd(b.theta_eq.as_ptr().add(j));
-        let qv = bend8(y, l2, n1n2, th0, b.kb, &mut eacc);
-        _mm512_storeu_pd(q.as_mut_ptr().add(j), qv);
-    };
     let xr = [c(x[0].0[0]), c(x[0].0[1]), c(x[0].0[2])];
     // Transpose of the normals into padded rows: [x0 y0 x1 y1 ..] from x, y; [z0 0 z1 0 ..]
     // from z; then two padded rows per register.
@@ -1421,24 +1295,8 @@ unsafe fn normal_avx512(
                 _mm512_storeu_pd(base.add(16 * h + 8 * k), r);
             }
         }
-        if let Some(be) = &bend {
-            let m12 = _mm512_sub_pd(_mm512_setzero_pd(), d12);
-            // Edge v0 → v1 (e = e1), the triangle (v1, v0, d) across it.
-            edge8(be, j, &x0, d11, (m12, d11), [&a, &b, &nv]);
-            if j < np8 {
-                // Edge v2 → v0 (e = −e2).
-                edge8(be, nt + j, &x2, d22, (d22, m12), [&a, &b, &nv]);
-            }
-        }
         j += 8;
     }
-    let mut out = [0.0; LANES];
-    _mm512_storeu_pd(out.as_mut_ptr(), eacc);
-    *bend_out = if bend.is_some() {
-        (out, [n8, np8])
-    } else {
-        ([0.0; LANES], [0, 0])
-    };
     let mut a = [0.0; LANES];
     let mut v = [0.0; LANES];
     _mm512_storeu_pd(a.as_mut_ptr(), acc_a);
@@ -1544,9 +1402,6 @@ struct Scratch {
     metric: [Vec<f64>; 3],
     /// Per edge slot: q = 2√3 κ_B (θ − θ^eq)/|e|.
     q: Vec<f64>,
-    /// The bending energy's lane sums over the edge slots the normal kernel did, and how many
-    /// (of the slots v0 → v1, and of the slots v2 → v0); the bending sweep does the rest.
-    bend: ([f64; LANES], [usize; 2]),
     /// Per vertex: force accumulator, padded to 32 bytes so that every scatter-add is one
     /// full-width load and store (mixed 8/16-byte accesses to [f64; 3] stalled store forwarding).
     acc: Vec<Acc>,
@@ -1707,13 +1562,82 @@ mod tests {
     }
 
     #[test]
+    fn angle_diff_is_the_wrapped_angle_difference() {
+        // Setup: random (x, y) = R (cos θ, sin θ) with R from 1e-6 to 1e6 and θ^eq anywhere in
+        // (−π, π], θ − θ^eq near rest (|Δ| < 0.5, both sides of the polynomial's bound
+        // atan 0.4 ≈ 0.38) or anywhere, so that both branches run. Reference: atan2(y, x) − θ^eq
+        // wrapped (libm). The rotation rounds x' and y' to about an ulp of R, i.e. ≈ 2e-16 rad,
+        // the polynomial and atan2 add an ulp of the angle, the reference one ulp of π:
+        // 1e-15 rad bounds all of it with room, and is 1e-13 of any modelling error (the
+        // FD gradient tests check the bending force to 1e-6). Skipped: the reference's
+        // values within 1e-12 of ±π, where the wrap may pick the other end.
+        let mut rng = crate::membrane::mesh::SplitMix64(7);
+        let mut u = || rng.next_f64();
+        let mut branches = [0usize; 2];
+        let mut cases = Vec::new();
+        for i in 0..20000 {
+            let r = 10f64.powf(12.0 * u() - 6.0);
+            let th0 = std::f64::consts::PI * (2.0 * u() - 1.0);
+            let dev = if i % 2 == 0 {
+                0.5
+            } else {
+                std::f64::consts::PI
+            };
+            let th = th0 + dev * (2.0 * u() - 1.0);
+            let (y, x) = (r * th.sin(), r * th.cos());
+            let s = 0.1 + u();
+            cases.push((y, x, s, th0));
+            let (d, il) = angle_diff(y, x, s, th0.cos(), th0.sin());
+            let (xr, yr) = crate::membrane::bending::rotate(y, x, th0.cos(), th0.sin());
+            branches[crate::membrane::bending::small_angle(yr, xr, s) as usize] += 1;
+            let want = crate::membrane::bending::wrap_angle(y.atan2(x) - th0);
+            if want.abs() < std::f64::consts::PI - 1e-12 {
+                assert!((d - want).abs() <= 1e-15, "θ − θeq {d} vs {want}");
+            }
+            // 1/s: three roundings in x' s, 1/(x' s) and the product, one more in il·s.
+            assert!((il * s - 1.0).abs() <= 6.7e-16, "1/s {il} for s = {s}");
+        }
+        assert!(
+            branches[0] > 5000 && branches[1] > 5000,
+            "both branches: {branches:?}"
+        );
+        // The four-lane kernel: the scalar bits in every lane, for vectors of four small angles,
+        // of none and mixed (the cases alternate), so every blend is taken.
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            use std::arch::x86_64::*;
+            for c in cases.chunks_exact(4) {
+                // Column k of the four cases: y, x, s, cos θ^eq, sin θ^eq.
+                let col = |k: usize| {
+                    let a: [f64; 4] = std::array::from_fn(|l| {
+                        let (y, x, s, th0) = c[l];
+                        [y, x, s, th0.cos(), th0.sin()][k]
+                    });
+                    unsafe { _mm256_loadu_pd(a.as_ptr()) }
+                };
+                let (d, il) = unsafe { angle_diff4(col(0), col(1), col(2), col(3), col(4)) };
+                let (mut dv, mut iv) = ([0.0; 4], [0.0; 4]);
+                unsafe {
+                    _mm256_storeu_pd(dv.as_mut_ptr(), d);
+                    _mm256_storeu_pd(iv.as_mut_ptr(), il);
+                }
+                for (k, &(y, x, s, th0)) in c.iter().enumerate() {
+                    let (ds, is) = angle_diff(y, x, s, th0.cos(), th0.sin());
+                    assert_eq!(dv[k].to_bits(), ds.to_bits(), "lane {k} of {c:?}");
+                    assert_eq!(iv[k].to_bits(), is.to_bits(), "lane {k} of {c:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn four_cells_side_by_side_match_one_by_one() {
         // Setup: six differently perturbed n = 4 RBCs (a group of four in vector lanes, then
         // two cells one by one) under every shear law and term mix, with forces already in `f`
         // (they must be added to). Reference: `forces` per cell. The lanes do the one-cell
         // sweeps' operations in the same order (and sum in the same lane order), so forces and
         // energies must have the same bits wherever the one-cell path is the portable or AVX2
-        // one; with AVX-512 the one-cell path's fused bending rounds differently, and 1e-12 of
+        // one; with AVX-512 the one-cell normal kernel's 1/|N| rounds differently, and 1e-12 of
         // the largest value is a few ulp of round-off, far below any modelling error.
         let mesh = Mesh::rbc(4.0, 4);
         let nv = mesh.positions.len();

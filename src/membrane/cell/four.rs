@@ -43,23 +43,28 @@ fn lane_total(acc: &[V4; LANES], lane: usize) -> f64 {
 /// overlaps better than one long chain through atan2's division per edge.
 const BLOCK4: usize = 32;
 
-/// θ − θ^eq wrapped into (−π, π] and 1/s, from θ = atan2(y, x) (`bending::atan2_inv`,
-/// `wrap_angle`), in four lanes.
+/// θ − θ^eq in (−π, π] and 1/s from θ = atan2(y, x) and cos θ^eq, sin θ^eq
+/// (`bending::angle_diff`), in four lanes.
 #[inline(always)]
-fn angle_v4(y: V4, x: V4, s: V4, theta_eq: f64) -> (V4, V4) {
+fn angle_v4(y: V4, x: V4, s: V4, cos_eq: f64, sin_eq: f64) -> (V4, V4) {
     #[cfg(all(
         target_arch = "x86_64",
         target_feature = "avx2",
         target_feature = "fma"
     ))]
     {
-        use std::arch::x86_64::{__m256d, _mm256_set1_pd, _mm256_sub_pd};
+        use std::arch::x86_64::{__m256d, _mm256_set1_pd};
         // SAFETY: V4 is four f64 with 32-byte alignment, the layout of __m256d, and the
-        // target has AVX2 and FMA (cfg above); the kernels have the bits of the scalar code.
+        // target has AVX2 and FMA (cfg above); the kernel has the bits of the scalar code.
         unsafe {
             let v = |a: V4| std::mem::transmute::<V4, __m256d>(a);
-            let (t, r) = super::atan2_inv4(v(y), v(x), v(s));
-            let d = super::wrap4(_mm256_sub_pd(t, _mm256_set1_pd(theta_eq)));
+            let (d, r) = super::angle_diff4(
+                v(y),
+                v(x),
+                v(s),
+                _mm256_set1_pd(cos_eq),
+                _mm256_set1_pd(sin_eq),
+            );
             (
                 std::mem::transmute::<__m256d, V4>(d),
                 std::mem::transmute::<__m256d, V4>(r),
@@ -72,11 +77,8 @@ fn angle_v4(y: V4, x: V4, s: V4, theta_eq: f64) -> (V4, V4) {
         target_feature = "fma"
     )))]
     {
-        let r = [0, 1, 2, 3].map(|k| super::atan2_inv(y.0[k], x.0[k], s.0[k]));
-        (
-            V4::from_fn(|k| super::wrap_angle(r[k].0 - theta_eq)),
-            V4::from_fn(|k| r[k].1),
-        )
+        let r = [0, 1, 2, 3].map(|k| super::angle_diff(y.0[k], x.0[k], s.0[k], cos_eq, sin_eq));
+        (V4::from_fn(|k| r[k].0), V4::from_fn(|k| r[k].1))
     }
 }
 
@@ -98,7 +100,7 @@ impl CellModel {
             let mut scratch = cell.borrow_mut();
             let s = &mut *scratch;
             let nt = self.tri.len();
-            let ne = self.slot_theta.len();
+            let ne = self.slot_cos.len();
             let zero = [V4::default(); 3];
             let (x0, rest) = x.split_at(nv);
             let (x1, rest) = rest.split_at(nv);
@@ -182,7 +184,7 @@ impl CellModel {
     fn bending_sweep4(&self, s: &mut Scratch4) -> [f64; 4] {
         let kb = V4::splat(3f64.sqrt() * self.params.kappa_b);
         let nt = self.tri.len();
-        let ne = self.slot_theta.len();
+        let ne = self.slot_cos.len();
         let [va, vb, ta, tb] = &self.edge_v;
         let (xs, nrm) = (&s.xs, &s.nrm);
         let mut acc = [V4::default(); LANES];
@@ -199,7 +201,7 @@ impl CellModel {
                     *g = [dot_f(cross_f(n1, n2), e), dot_f(n1, n2) * l, l];
                 }
                 for (j, g) in b.zip(&geo) {
-                    let (d, il) = angle_v4(g[0], g[1], g[2], self.slot_theta[j]);
+                    let (d, il) = angle_v4(g[0], g[1], g[2], self.slot_cos[j], self.slot_sin[j]);
                     let kd = kb * d;
                     let k = (j - r.start) % LANES;
                     acc[k] = acc[k] + kd * d;
