@@ -181,7 +181,7 @@ thread_local! {
 const SLAB: usize = 4;
 
 /// The immersed-boundary work of one step, kept between steps: vertices binned into slabs of
-/// [`SLAB`] z planes and the force-field rows (y, z) the last spreading wrote.
+/// `SLAB` (4) z planes and the force-field rows (y, z) the last spreading wrote.
 ///
 /// Spreading runs in two colours, the even slabs in parallel and then the odd ones: a slab's
 /// vertices write only into their own slab and the next, so no two tasks write the same node,

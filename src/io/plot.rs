@@ -227,7 +227,7 @@ pub fn write(
     write_styled(dir, stem, panels, cols, Style::default())
 }
 
-/// [`write`] with a [`Style`] (log x axis, markers).
+/// [`write()`] with a [`Style`] (log x axis, markers).
 pub fn write_styled(
     dir: &Path,
     stem: &str,

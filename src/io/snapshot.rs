@@ -7,9 +7,9 @@
 //! |---|---|
 //! | `/` attributes | `format = "rheoscope-snapshot"`, `format_version`, `rheoscope_version`, `step`, `strain`, `preset`, `plan_json` (the [`Plan`] as JSON), `preset_toml` (the merged TOML text) |
 //! | `/fluid` | attributes `size` [nx, ny, nz], `steps_done`, `wall_speed`, `tau`; `populations` [nz, ny, nx, 19] (canonical direction order), `force` [nz, ny, nx, 3] when the scene has a force field |
-//! | `/cells` | attributes `n_cells`, `n_vertices`, `wall_cells`, `min_distance` (when finite), `placement_json` (the packer's report, when packed); `positions`, `velocities`, `forces` [N, 3]; `energy` [n_cells]; `anchors` [wall_cells·nv, 3] (the wall-layer springs' anchors, which move with the walls) |
-//! | `/cells/reference` | the reference mesh: `positions` [nv, 3], `triangles` [nt, 3], `labels` [nv] |
-//! | `/observer` | attributes `state_json` (the [`Observer`] without its samples), `columns`, `n_samples`; `step` [ns], `strain` [ns], `values` [ns, ncol] |
+//! | `/cells` | attributes `n_cells`, `n_vertices`, `wall_cells`, `min_distance` (when finite), `placement_json` (the packer's report, when packed); `positions`, `velocities`, `forces` [N, 3]; `energy` \[n_cells\]; `anchors` [wall_cells·nv, 3] (the wall-layer springs' anchors, which move with the walls) |
+//! | `/cells/reference` | the reference mesh: `positions` [nv, 3], `triangles` [nt, 3], `labels` \[nv\] |
+//! | `/observer` | attributes `state_json` (the [`Observer`] without its samples), `columns`, `n_samples`; `step` \[ns\], `strain` \[ns\], `values` [ns, ncol] |
 //!
 //! Version 2 added `wall_cells`, `anchors`, `min_distance` and `placement_json`; reading a
 //! snapshot never re-runs the packer. Version 1 files are read when they hold no wall layers.

@@ -82,9 +82,9 @@ pub struct ParamsView {
     pub kernel: String,
     /// Steps between samples.
     pub sample_every: u64,
-    /// Physical scale of the shear rate (1/s per lattice unit), when the preset has [units].
+    /// Physical scale of the shear rate (1/s per lattice unit), when the preset has `[units]`.
     pub shear_rate_unit: Option<f64>,
-    /// Physical scale of κ_S (N/m per lattice unit), when the preset has [units].
+    /// Physical scale of κ_S (N/m per lattice unit), when the preset has `[units]`.
     pub kappa_s_unit: Option<f64>,
 }
 
