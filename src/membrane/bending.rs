@@ -161,7 +161,10 @@ pub(crate) fn small_atan(yr: f64, xr: f64, s: f64) -> (f64, f64) {
 pub(crate) const ANGLE_SMALL_T: f64 = 0.4;
 /// Range of x' s in which [`angle_diff`] divides directly.
 pub(crate) const ANGLE_XS_RANGE: [f64; 2] = [1.2e-271, 8.4e270];
-/// p(u) of atan t = t + t u p(u), u = t², on |t| ≤ 0.4, constant term first.
+/// p(u) of atan t = t + t u p(u), u = t², on |t| ≤ 0.4, constant term first: the weighted
+/// least-squares fit (weight u/(1 + u/3), about atan's relative error per unit of p's) of
+/// (atan t − t)/(t u) at 400 Chebyshev nodes of u ∈ [0, 0.16], in 40-digit arithmetic (mpmath).
+/// Evaluated by Horner with fused multiply-adds, worst error 0.58 ulp of 27 500 points checked.
 pub(crate) const ANGLE_SMALL_C: [f64; 10] = [
     -0.333_333_333_333_316_2,
     0.199_999_999_994_811_83,
