@@ -115,7 +115,7 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
 /// sin θ^eq: (x, y) rotated by −θ^eq is (x', y') with θ − θ^eq = atan2(y', x'), already
 /// wrapped. The bending sweep's angles stay near their rest values, so usually |y'| ≤ T x'
 /// (T = 0.4, `ANGLE_SMALL_T`) and atan(t), t = y'/x', is the odd polynomial t + t³ p(t²) of
-/// `ANGLE_SMALL_C` (a least-squares fit on Chebyshev nodes, within 0.6 ulp on |t| ≤ T): a
+/// `ANGLE_SMALL_C` (a least-squares fit on Chebyshev nodes, relative error ≤ 1.16·2^−53 on |t| ≤ T): a
 /// third of the general atan2's work. Otherwise (folded edges, or x' out of the range where
 /// 1/(x' s) is safe) the general [`atan2_inv`] of (y', x'); `small_angle` says which.
 #[inline(always)]
@@ -164,7 +164,8 @@ pub(crate) const ANGLE_XS_RANGE: [f64; 2] = [1.2e-271, 8.4e270];
 /// p(u) of atan t = t + t u p(u), u = t², on |t| ≤ 0.4, constant term first: the weighted
 /// least-squares fit (weight u/(1 + u/3), about atan's relative error per unit of p's) of
 /// (atan t − t)/(t u) at 400 Chebyshev nodes of u ∈ [0, 0.16], in 40-digit arithmetic (mpmath).
-/// Evaluated by Horner with fused multiply-adds, worst error 0.58 ulp of 27 500 points checked.
+/// Evaluated by Horner with fused multiply-adds: relative error at most 1.16·2^−53 at the 6000
+/// points checked (uniform and random on |t| ≤ 0.4, and random below 1e-3).
 pub(crate) const ANGLE_SMALL_C: [f64; 10] = [
     -0.333_333_333_333_316_2,
     0.199_999_999_994_811_83,
