@@ -115,9 +115,10 @@ pub fn atan2_inv(y: f64, x: f64, s: f64) -> (f64, f64) {
 /// sin θ^eq: (x, y) rotated by −θ^eq is (x', y') with θ − θ^eq = atan2(y', x'), already
 /// wrapped. The bending sweep's angles stay near their rest values, so usually |y'| ≤ T x'
 /// (T = 0.4, `ANGLE_SMALL_T`) and atan(t), t = y'/x', is the odd polynomial t + t³ p(t²) of
-/// `ANGLE_SMALL_C` (a least-squares fit on Chebyshev nodes, relative error ≤ 1.16·2^−53 on |t| ≤ T): a
-/// third of the general atan2's work. Otherwise (folded edges, or x' out of the range where
-/// 1/(x' s) is safe) the general [`atan2_inv`] of (y', x'); `small_angle` says which.
+/// `ANGLE_SMALL_C` (a least-squares fit on Chebyshev nodes, relative error ≤ 1.16·2^−53 on
+/// |t| ≤ T): a third of the general atan2's work. Otherwise (folded edges, or x' out of the
+/// range where 1/(x' s) is safe) the general [`atan2_inv`] of (y', x'); `small_angle` says
+/// which.
 #[inline(always)]
 pub fn angle_diff(y: f64, x: f64, s: f64, cos_eq: f64, sin_eq: f64) -> (f64, f64) {
     let (xr, yr) = rotate(y, x, cos_eq, sin_eq);
