@@ -169,11 +169,16 @@ impl<const N: usize> Stencil<N> {
     }
 }
 
+/// One part of a spreading buffer: SLAB planes of interleaved force and the rows written.
+type Part = (Vec<[f64; 3]>, Vec<bool>);
+
 thread_local! {
-    /// Per thread: the interleaved force of one spreading task's planes and the rows it
-    /// touched, kept zero between tasks.
-    static SPREAD_BUF: std::cell::RefCell<(Vec<[f64; 3]>, Vec<bool>)> =
-        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+    /// Per thread: three parts of a spreading run's buffer, kept zero between slabs: the slab's
+    /// own planes, and the overflow into the next slab's planes, two parts used in turn (the
+    /// one the slab before filled is the carry added to this slab's own).
+    static SPREAD_BUF: std::cell::RefCell<[Part; 3]> = const {
+        std::cell::RefCell::new([(Vec::new(), Vec::new()), (Vec::new(), Vec::new()), (Vec::new(), Vec::new())])
+    };
 }
 
 /// Planes per slab: at least the widest support, so a vertex binned to slab s (by its first z
@@ -183,10 +188,12 @@ const SLAB: usize = 4;
 /// The immersed-boundary work of one step, kept between steps: vertices binned into slabs of
 /// `SLAB` (4) z planes and the force-field rows (y, z) the last spreading wrote.
 ///
-/// Spreading runs in two colours, the even slabs in parallel and then the odd ones: a slab's
-/// vertices write only into their own slab and the next, so no two tasks write the same node,
-/// and every node sums its contributions in one fixed order (slab, then vertex order), the same
-/// for any thread count.
+/// Spreading runs over runs of slabs in parallel, each run slab by slab: a slab's vertices
+/// write only into its own planes and the next slab's, so once slab s is spread its planes are
+/// final and go to the field in one pass, as the sum of the slab's own part and the carry from
+/// slab s − 1 (each summed in vertex order). A run's last carry waits in a halo and is added
+/// after all runs: a float sum of two terms is the same either way round, so every node gets
+/// the same bits for any thread count and any split into runs.
 #[derive(Debug, Default)]
 pub struct Coupler {
     /// Vertex indices by slab, in vertex order within a slab.
@@ -199,6 +206,8 @@ pub struct Coupler {
     pos_of: Vec<u32>,
     /// Interpolated velocities in `order`.
     sorted_u: Vec<[f64; 3]>,
+    /// Per spreading run: the carry of its last slab into the next run's first, kept zero.
+    halos: Vec<Part>,
     /// Lattice velocity, every node (filled by the fluid's step on the rows in `rows`).
     u: Vec<[f64; 3]>,
 }
@@ -206,17 +215,20 @@ pub struct Coupler {
 /// How many vertices ahead interpolation prefetches the lattice velocity.
 const PREFETCH: usize = 8;
 
-/// Interpolation's runs of slabs: a few per thread.
+/// Slabs per run of spreading and interpolation: a few runs per thread.
 fn slabs_per_run(slabs: usize) -> usize {
     slabs.div_ceil(4 * rayon::current_num_threads()).max(1)
 }
 
 impl Coupler {
     /// Bytes kept between steps for `vertices` vertices in a box of `size`: per vertex its slab
-    /// order, its place in it and its sorted velocity; per node the lattice velocity.
+    /// order, its place in it and its sorted velocity; per node the lattice velocity; per
+    /// thread and per spreading run a buffer of `SLAB` planes (three per thread).
     pub fn memory_bytes(size: [usize; 3], vertices: usize) -> usize {
         let [nx, ny, nz] = size;
-        vertices * (4 + 4 + 24) + nx * ny * nz * 24 + ny * nz
+        let slabs = nz.div_ceil(SLAB);
+        let buffers = 3 * rayon::current_num_threads() + slabs.div_ceil(slabs_per_run(slabs));
+        vertices * (4 + 4 + 24) + nx * ny * nz * 24 + ny * nz + buffers * SLAB * nx * ny * 25
     }
 
     /// Where the fluid's step leaves the lattice velocity for [`Coupler::interpolate`]: the rows
@@ -280,90 +292,173 @@ impl Coupler {
         self.bin(kernel, size, positions);
         let (order, starts) = (&self.order[..], &self.starts[..]);
         let slabs = starts.len() - 1;
-        // One task per slab s of this colour: it owns the planes of slabs s and s + 1, starting
-        // at `first_plane` (plane 0 for the even colour, SLAB for the odd one).
-        let run = |first_plane: usize,
-                   clear: bool,
-                   fx: &mut [f64],
-                   fy: &mut [f64],
-                   fz: &mut [f64],
-                   rows: &mut [bool]| {
-            let span = 2 * SLAB;
-            fx.par_chunks_mut(span * layer)
-                .zip(fy.par_chunks_mut(span * layer))
-                .zip(fz.par_chunks_mut(span * layer))
-                .zip(rows.par_chunks_mut(span * ny))
-                .enumerate()
-                .for_each(|(c, (((gx, gy), gz), gr))| {
-                    let slab = first_plane / SLAB + 2 * c;
-                    let base_row = (first_plane + span * c) * ny;
-                    // The vertices add into this thread's interleaved buffer (one cache line
-                    // per node pair instead of three), which is then moved into the field
-                    // row by row and left zero again.
-                    SPREAD_BUF.with_borrow_mut(|(buf, touched)| {
-                        buf.resize(span * layer, [0.0; 3]);
-                        touched.resize(span * ny, false);
-                        if slab < slabs {
-                            for &v in &order[starts[slab]..starts[slab + 1]] {
-                                let v = v as usize;
-                                let s = Stencil::<N>::new(positions[v], size);
-                                let f = forces[v];
-                                for c in 0..N {
-                                    for b in 0..N {
-                                        let r = s.iy[b] + ny * s.iz[c] - base_row;
-                                        touched[r] = true;
-                                        let wyz = s.wy[b] * s.wz[c];
-                                        let row = r * nx;
-                                        for a in 0..N {
-                                            let (i, w) = (s.ix[a] + row, s.wx[a] * wyz);
-                                            let n = &mut buf[i];
-                                            n[0] += w * f[0];
-                                            n[1] += w * f[1];
-                                            n[2] += w * f[2];
+        let per = slabs_per_run(slabs);
+        let runs = slabs.div_ceil(per);
+        self.halos.resize_with(runs, Default::default);
+        let (part, part_rows) = (SLAB * layer, SLAB * ny);
+        let (span, span_rows) = (per * part, per * part_rows);
+        // Moves the rows of one slab's planes into the field, as the sum of the slab's own part
+        // and the carry from the slab before, leaving both zero; rows written by neither are
+        // zeroed where the last step wrote them.
+        fn emit(
+            nx: usize,
+            own: &mut Part,
+            carry: &mut Part,
+            field: [&mut [f64]; 3],
+            dirty: &mut [bool],
+        ) {
+            let [gx, gy, gz] = field;
+            for (r, dirty) in dirty.iter_mut().enumerate() {
+                let row = r * nx..(r + 1) * nx;
+                let o = std::mem::take(&mut own.1[r]);
+                let c = std::mem::take(&mut carry.1[r]);
+                let (x, y, z) = (
+                    &mut gx[row.clone()],
+                    &mut gy[row.clone()],
+                    &mut gz[row.clone()],
+                );
+                let mut put = |src: &mut [[f64; 3]]| {
+                    for (i, n) in src.iter_mut().enumerate() {
+                        (x[i], y[i], z[i]) = std::mem::take(n).into();
+                    }
+                };
+                match (o, c) {
+                    (true, true) => {
+                        let (src, cr) = (&mut own.0[row.clone()], &mut carry.0[row]);
+                        for (i, (n, m)) in src.iter_mut().zip(cr.iter_mut()).enumerate() {
+                            let ([a, b, e], [d, g, h]) = (std::mem::take(n), std::mem::take(m));
+                            (x[i], y[i], z[i]) = (d + a, g + b, h + e);
+                        }
+                    }
+                    (true, false) => put(&mut own.0[row]),
+                    (false, true) => put(&mut carry.0[row]),
+                    (false, false) => {
+                        if *dirty {
+                            x.fill(0.0);
+                            y.fill(0.0);
+                            z.fill(0.0);
+                        }
+                    }
+                }
+                *dirty = o || c;
+            }
+        }
+        fx.par_chunks_mut(span)
+            .zip(fy.par_chunks_mut(span))
+            .zip(fz.par_chunks_mut(span))
+            .zip(self.rows.par_chunks_mut(span_rows))
+            .zip(self.halos.par_iter_mut())
+            .enumerate()
+            .for_each(|(run, ((((gx, gy), gz), gr), halo))| {
+                let (s0, s1) = (run * per, (run * per + per).min(slabs));
+                SPREAD_BUF.with_borrow_mut(|parts| {
+                    for p in parts.iter_mut() {
+                        p.0.resize(part, [0.0; 3]);
+                        p.1.resize(part_rows, false);
+                    }
+                    let [own, odd, even] = parts;
+                    for s in s0..s1 {
+                        // The overflow part alternates, so the carry of slab s − 1 is the other.
+                        let (over, carry) = if s % 2 == 0 {
+                            (&mut *odd, &mut *even)
+                        } else {
+                            (&mut *even, &mut *odd)
+                        };
+                        let plane0 = s * SLAB;
+                        for &v in &order[starts[s]..starts[s + 1]] {
+                            let v = v as usize;
+                            let st = Stencil::<N>::new(positions[v], size);
+                            let f = forces[v];
+                            // The x weights and the force per value of the stencil's N
+                            // interleaved nodes, for rows that do not wrap in x: their 3N
+                            // values are contiguous, and the loop over them vectorises (the
+                            // same products and sums as node by node).
+                            let (mut wl, mut fl) = ([0.0; 12], [0.0; 12]);
+                            for a in 0..N {
+                                for k in 0..3 {
+                                    (wl[3 * a + k], fl[3 * a + k]) = (st.wx[a], f[k]);
+                                }
+                            }
+                            let straight = st.ix[N - 1] == st.ix[0] + N - 1;
+                            for c in 0..N {
+                                let p = st.iz[c] - plane0;
+                                let (buf, touched, p) = if p < SLAB {
+                                    (&mut own.0, &mut own.1, p)
+                                } else {
+                                    (&mut over.0, &mut over.1, p - SLAB)
+                                };
+                                for b in 0..N {
+                                    let r = st.iy[b] + ny * p;
+                                    touched[r] = true;
+                                    let wyz = st.wy[b] * st.wz[c];
+                                    let row = r * nx;
+                                    if straight {
+                                        let i = st.ix[0] + row;
+                                        let d = buf[i..i + N].as_flattened_mut();
+                                        for l in 0..3 * N {
+                                            d[l] += (wl[l] * wyz) * fl[l];
                                         }
+                                        continue;
+                                    }
+                                    for a in 0..N {
+                                        let (i, w) = (st.ix[a] + row, st.wx[a] * wyz);
+                                        let n = &mut buf[i];
+                                        n[0] += w * f[0];
+                                        n[1] += w * f[1];
+                                        n[2] += w * f[2];
                                     }
                                 }
                             }
                         }
-                        for (r, dirty) in gr.iter_mut().enumerate() {
-                            let row = r * nx..(r + 1) * nx;
-                            if std::mem::take(&mut touched[r]) {
-                                let src = &mut buf[row.clone()];
-                                let (x, y, z) =
-                                    (&mut gx[row.clone()], &mut gy[row.clone()], &mut gz[row]);
-                                // The even colour writes (clearing the last step's force), the
-                                // odd one adds to what the even one wrote.
-                                for (i, n) in src.iter_mut().enumerate() {
-                                    let [a, b, c] = std::mem::take(n);
-                                    if clear {
-                                        (x[i], y[i], z[i]) = (a, b, c);
-                                    } else {
-                                        x[i] += a;
-                                        y[i] += b;
-                                        z[i] += c;
-                                    }
-                                }
-                                *dirty = true;
-                            } else if clear && std::mem::take(dirty) {
-                                gx[row.clone()].fill(0.0);
-                                gy[row.clone()].fill(0.0);
-                                gz[row].fill(0.0);
-                            }
-                        }
-                    });
+                        let rows0 = (s - s0) * part_rows;
+                        let rows1 = (rows0 + part_rows).min(gr.len());
+                        let (a, b) = (rows0 * nx, rows1 * nx);
+                        emit(
+                            nx,
+                            own,
+                            carry,
+                            [&mut gx[a..b], &mut gy[a..b], &mut gz[a..b]],
+                            &mut gr[rows0..rows1],
+                        );
+                    }
+                    // The last slab's overflow belongs to the next run's first slab.
+                    if s1 < slabs {
+                        let over = if (s1 - 1) % 2 == 0 { odd } else { even };
+                        std::mem::swap(over, halo);
+                        over.0.resize(part, [0.0; 3]);
+                        over.1.resize(part_rows, false);
+                    }
                 });
-        };
-        run(0, true, fx, fy, fz, &mut self.rows);
-        if nz > SLAB {
-            let (o, r) = (SLAB * layer, SLAB * ny);
-            run(
-                SLAB,
-                false,
-                &mut fx[o..],
-                &mut fy[o..],
-                &mut fz[o..],
-                &mut self.rows[r..],
-            );
+            });
+        // Each halo into the first slab of the run after it (disjoint planes: in parallel).
+        if runs > 1 {
+            let (o, r) = (per * part, per * part_rows);
+            fx[o..]
+                .par_chunks_mut(span)
+                .zip(fy[o..].par_chunks_mut(span))
+                .zip(fz[o..].par_chunks_mut(span))
+                .zip(self.rows[r..].par_chunks_mut(span_rows))
+                .zip(self.halos.par_iter_mut())
+                .for_each(|((((gx, gy), gz), gr), halo)| {
+                    let rows = part_rows.min(gr.len());
+                    for (r, dirty) in gr[..rows].iter_mut().enumerate() {
+                        if std::mem::take(&mut halo.1[r]) {
+                            let row = r * nx..(r + 1) * nx;
+                            let (x, y, z) = (
+                                &mut gx[row.clone()],
+                                &mut gy[row.clone()],
+                                &mut gz[row.clone()],
+                            );
+                            for (i, n) in halo.0[row].iter_mut().enumerate() {
+                                let [a, b, c] = std::mem::take(n);
+                                x[i] += a;
+                                y[i] += b;
+                                z[i] += c;
+                            }
+                            *dirty = true;
+                        }
+                    }
+                });
         }
     }
 
