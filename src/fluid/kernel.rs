@@ -580,18 +580,11 @@ unsafe fn velocity_row<T: Real>(
         } else {
             q * g.stride + nx * (j + ny * kk)
         };
+        // No software prefetch of the next row: the rows were swept a plane ago and are in
+        // cache, and the 19 × nx/8 prefetches per row cost 1.4 ms of a 24 ms coupled fluid step
+        // at the paper's box (bench step, session 15).
         // SAFETY: the caller's contract: the row is inside the lattice.
         rows[q] = unsafe { g.base.add(start) };
-        #[cfg(target_arch = "x86_64")]
-        for b in (0..nx * std::mem::size_of::<T>()).step_by(64) {
-            // The same stream's next row, which the next row's call reads.
-            // SAFETY: a prefetch is a hint; it never faults, even past the allocation.
-            unsafe {
-                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    (rows[q] as *const i8).wrapping_add(nx * std::mem::size_of::<T>() + b),
-                );
-            }
-        }
     }
     let b = force.body;
     // The force of the L nodes from node i: body plus field, added as `Fluid::velocity` does.
