@@ -940,7 +940,6 @@ impl Estimate {
             let before = t;
             let mut t0 = Instant::now();
             if let Some(p) = part.as_mut() {
-                p.f.iter_mut().for_each(|v| *v = [0.0; 3]);
                 crate::membrane::batch_forces(&p.model, &p.x, &mut p.f, &mut p.energy);
                 contact::wall_forces(&wall, lz, &p.x, &mut p.f);
                 if let Some(a) = &p.anchors {

@@ -144,10 +144,9 @@ impl Load {
     }
 
     /// One evaluation of all membrane forces in the current rayon pool; returns its wall ms and
-    /// the calling thread's CPU ms (where available). Clearing the forces first belongs to the
-    /// coupling's step, not to the membrane: it is not timed.
+    /// the calling thread's CPU ms (where available). `batch_forces` overwrites the forces, as
+    /// in the coupled step, so nothing is cleared first.
     pub fn eval_ms(&mut self) -> (f64, Option<f64>) {
-        self.f.iter_mut().for_each(|v| *v = [0.0; 3]);
         let c0 = thread_cpu_ms();
         let t0 = Instant::now();
         std::hint::black_box(batch_forces(&self.model, &self.x, &mut self.f, &mut self.e));

@@ -1466,9 +1466,10 @@ thread_local! {
     static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
-/// Adds the membrane forces of many cells sharing one reference mesh into `f` and returns the
-/// total energy. Cell c owns vertices `c·nv .. (c+1)·nv` of `x` and `f`; its energy is written
-/// to `cell_energy[c]`. Parallel over groups of four cells (rayon, in the current pool), each
+/// Writes the membrane forces of many cells sharing one reference mesh to `f` (overwritten:
+/// callers need not clear it, which spares the step a pass over all forces) and returns the
+/// total energy. Cell c owns vertices `c·nv .. (c+1)·nv` of `x` and `f`; its energy is
+/// written to `cell_energy[c]`. Parallel over groups of four cells (rayon, in the current pool), each
 /// group computed side by side in vector lanes (`four`) with the bits every cell gets alone
 /// (the last one to three cells one by one), and the total summed in cell order: the result is
 /// bit-identical for any number of threads.
@@ -1497,6 +1498,7 @@ pub fn batch_forces(
             if ec.len() == 4 {
                 model.forces4(xc, fc, ec);
             } else {
+                fc.fill([0.0; 3]);
                 for ((fv, xv), e) in fc.chunks_mut(nv).zip(xc.chunks(nv)).zip(ec) {
                     *e = model.forces(xv, fv);
                 }
@@ -1529,7 +1531,7 @@ impl CellSet {
     pub fn n_vertices(&self) -> usize {
         self.n_cells * self.model.n_vertices()
     }
-    /// Adds the forces of all cells into `f` and returns the total energy (see `batch_forces`).
+    /// Writes the forces of all cells to `f` and returns the total energy (see `batch_forces`).
     pub fn forces(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]]) -> f64 {
         batch_forces(&self.model, x, f, &mut self.cell_energy)
     }
@@ -1633,12 +1635,13 @@ mod tests {
     #[test]
     fn four_cells_side_by_side_match_one_by_one() {
         // Setup: six differently perturbed n = 4 RBCs (a group of four in vector lanes, then
-        // two cells one by one) under every shear law and term mix, with forces already in `f`
-        // (they must be added to). Reference: `forces` per cell. The lanes do the one-cell
-        // sweeps' operations in the same order (and sum in the same lane order), so forces and
-        // energies must have the same bits wherever the one-cell path is the portable or AVX2
-        // one; with AVX-512 the one-cell normal kernel's 1/|N| rounds differently, and 1e-12 of
-        // the largest value is a few ulp of round-off, far below any modelling error.
+        // two cells one by one) under every shear law and term mix, with stale values in `f`
+        // (they must be overwritten). Reference: `forces` per cell, added into zeros. The
+        // lanes do the one-cell sweeps' operations in the same order (and sum in the same lane
+        // order), so forces and energies must have the same bits wherever the one-cell path is
+        // the portable or AVX2 one; with AVX-512 the one-cell normal kernel's 1/|N| rounds
+        // differently, and 1e-12 of the largest value is a few ulp of round-off, far below any
+        // modelling error.
         let mesh = Mesh::rbc(4.0, 4);
         let nv = mesh.positions.len();
         let mut x = Vec::new();
@@ -1685,7 +1688,7 @@ mod tests {
             let mut f = f_start.clone();
             let mut e = vec![0.0; 6];
             let total = batch_forces(&model, &x, &mut f, &mut e);
-            let mut f1 = f_start.clone();
+            let mut f1 = vec![[0.0; 3]; x.len()];
             let e1: Vec<f64> = (0..6)
                 .map(|c| {
                     let r = c * nv..(c + 1) * nv;

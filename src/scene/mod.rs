@@ -135,9 +135,6 @@ impl World {
         let size = fluid.size();
         if let Some(c) = self.cells.as_mut() {
             // (1) membrane and contact forces from the current positions
-            c.f.par_iter_mut()
-                .with_min_len(8192)
-                .for_each(|f| *f = [0.0; 3]);
             crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
             lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
             contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);

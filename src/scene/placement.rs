@@ -394,8 +394,9 @@ pub fn pack(
         } else if s >= 1.0 {
             final_left -= 1;
         }
-        f.iter_mut().for_each(|v| *v = [0.0; 3]);
+        // The free cells' forces are overwritten; the fixed cells' only collect contact.
         batch_forces(&model, &x[..nfv], &mut f[..nfv], &mut energy);
+        f[nfv..].fill([0.0; 3]);
         dmin = contact::cell_forces(&pack_contact, &mut list, nv, &x, &mut f);
         contact::wall_forces(&pack_contact, lz, &x[..nfv], &mut f[..nfv]);
         for (cell, fc) in x[..nfv].chunks_mut(nv).zip(f[..nfv].chunks(nv)) {

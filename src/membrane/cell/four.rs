@@ -83,8 +83,9 @@ fn angle_v4(y: V4, x: V4, s: V4, cos_eq: f64, sin_eq: f64) -> (V4, V4) {
 }
 
 impl CellModel {
-    /// Adds the forces of four cells (`x` and `f` hold cell k's vertices at k·nv .. (k+1)·nv)
-    /// and writes each cell's energy to `energy[k]`: the bits of four `forces` calls.
+    /// Writes the forces of four cells (`x` and `f` hold cell k's vertices at k·nv ..
+    /// (k+1)·nv) and each cell's energy to `energy[k]`: the bits of four `forces` calls
+    /// adding into zeroed forces.
     pub(super) fn forces4(&self, x: &[[f64; 3]], f: &mut [[f64; 3]], energy: &mut [f64]) {
         let nv = self.n_vertices;
         assert_eq!(x.len(), 4 * nv, "positions of four cells expected");
@@ -94,6 +95,7 @@ impl CellModel {
         let on = self.terms_on();
         if on == [false; 4] {
             energy.fill(0.0);
+            f.fill([0.0; 3]);
             return;
         }
         SCRATCH4.with(|cell| {
@@ -144,7 +146,7 @@ impl CellModel {
             let (f2, f3) = rest.split_at_mut(nv);
             for ((((a, p0), p1), p2), p3) in s.acc.iter().zip(f0).zip(f1).zip(f2).zip(f3) {
                 for (c, fv) in [p0, p1, p2, p3].into_iter().enumerate() {
-                    *fv = [fv[0] + a[0].0[c], fv[1] + a[1].0[c], fv[2] + a[2].0[c]];
+                    *fv = [a[0].0[c], a[1].0[c], a[2].0[c]];
                 }
             }
         })
