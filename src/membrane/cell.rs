@@ -1469,10 +1469,10 @@ thread_local! {
 /// Writes the membrane forces of many cells sharing one reference mesh to `f` (overwritten:
 /// callers need not clear it, which spares the step a pass over all forces) and returns the
 /// total energy. Cell c owns vertices `c·nv .. (c+1)·nv` of `x` and `f`; its energy is
-/// written to `cell_energy[c]`. Parallel over groups of four cells (rayon, in the current pool), each
-/// group computed side by side in vector lanes (`four`) with the bits every cell gets alone
-/// (the last one to three cells one by one), and the total summed in cell order: the result is
-/// bit-identical for any number of threads.
+/// written to `cell_energy[c]`. Parallel over groups of four cells (rayon, in the current
+/// pool), each group computed side by side in vector lanes (`four`) with the bits every cell
+/// gets alone (the last one to three cells one by one), and the total summed in cell order:
+/// the result is bit-identical for any number of threads.
 pub fn batch_forces(
     model: &CellModel,
     x: &[[f64; 3]],
