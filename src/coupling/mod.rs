@@ -204,8 +204,6 @@ pub struct Coupler {
     rows: Vec<bool>,
     /// Position of every vertex in `order`.
     pos_of: Vec<u32>,
-    /// Interpolated velocities in `order`.
-    sorted_u: Vec<[f64; 3]>,
     /// Per spreading run: the carry of its last slab into the next run's first, kept zero.
     halos: Vec<Part>,
     /// Lattice velocity, every node (filled by the fluid's step on the rows in `rows`).
@@ -222,13 +220,13 @@ fn slabs_per_run(slabs: usize) -> usize {
 
 impl Coupler {
     /// Bytes kept between steps for `vertices` vertices in a box of `size`: per vertex its slab
-    /// order, its place in it and its sorted velocity; per node the lattice velocity; per
+    /// order and its place in it; per node the lattice velocity; per
     /// thread and per spreading run a buffer of `SLAB` planes (three per thread).
     pub fn memory_bytes(size: [usize; 3], vertices: usize) -> usize {
         let [nx, ny, nz] = size;
         let slabs = nz.div_ceil(SLAB);
         let buffers = 3 * rayon::current_num_threads() + slabs.div_ceil(slabs_per_run(slabs));
-        vertices * (4 + 4 + 24) + nx * ny * nz * 24 + ny * nz + buffers * SLAB * nx * ny * 25
+        vertices * (4 + 4) + nx * ny * nz * 24 + ny * nz + buffers * SLAB * nx * ny * 25
     }
 
     /// Where the fluid's step leaves the lattice velocity for [`Coupler::interpolate`]: the rows
@@ -554,16 +552,19 @@ impl Coupler {
         let (order, starts, u) = (&self.order[..], &self.starts[..], &self.u[..]);
         let slabs = starts.len() - 1;
         let per = slabs_per_run(slabs);
-        let mut sorted = std::mem::take(&mut self.sorted_u);
-        sorted.resize(positions.len(), [0.0; 3]);
-        let mut runs = Vec::with_capacity(slabs.div_ceil(per));
-        let mut rest = &mut sorted[..];
-        for s0 in (0..slabs).step_by(per) {
-            let s1 = (s0 + per).min(slabs);
-            let (a, b) = rest.split_at_mut(starts[s1] - starts[s0]);
-            runs.push((s0, a));
-            rest = b;
+        /// `out`, written by the runs at the vertices of their own slabs.
+        #[derive(Clone, Copy)]
+        struct Out(*mut [f64; 3]);
+        // SAFETY: each vertex is in exactly one slab, so no two runs write the same element.
+        unsafe impl Send for Out {}
+        unsafe impl Sync for Out {}
+        impl Out {
+            /// Element `v` (a method, so that closures capture the whole `Out`).
+            fn at(self, v: usize) -> *mut [f64; 3] {
+                self.0.wrapping_add(v)
+            }
         }
+        let dst = Out(out.as_mut_ptr());
         let kernel = const { Kernel::from_points(N as u8) };
         // The first node of the stencil of the vertex at `p` (wrapped in x and y, clamped in z).
         let corner = |p: &[f64; 3]| {
@@ -572,9 +573,8 @@ impl Coupler {
             let k = kernel.first(p[2]).clamp(0, nz as i64 - 1) as usize;
             i + nx * (j + ny * k)
         };
-        runs.into_par_iter().for_each(|(s0, dst)| {
-            let first = starts[s0];
-            let mine = &order[first..first + dst.len()];
+        (0..slabs).into_par_iter().step_by(per).for_each(|s0| {
+            let mine = &order[starts[s0]..starts[(s0 + per).min(slabs)]];
             for (k, &v) in mine.iter().enumerate() {
                 // The velocity is mostly in memory (written by the fluid's sweep): for φ2 ask
                 // for the rows of the vertex PREFETCH places ahead (bench ibm: 17 → 12–14 ms).
@@ -613,15 +613,11 @@ impl Coupler {
                         }
                     }
                 }
-                dst[k] = acc;
+                // SAFETY: `v` < out.len() (checked: order holds every vertex once) and no
+                // other run holds it.
+                unsafe { *dst.at(v as usize) = acc };
             }
         });
-        let pos_of = &self.pos_of[..];
-        out.par_iter_mut()
-            .zip(pos_of.par_iter())
-            .with_min_len(4096)
-            .for_each(|(u, &k)| *u = sorted[k as usize]);
-        self.sorted_u = sorted;
     }
 }
 
