@@ -220,8 +220,8 @@ fn slabs_per_run(slabs: usize) -> usize {
 
 impl Coupler {
     /// Bytes kept between steps for `vertices` vertices in a box of `size`: per vertex its slab
-    /// order and its place in it; per node the lattice velocity; per
-    /// thread and per spreading run a buffer of `SLAB` planes (three per thread).
+    /// order and its place in it; per node the lattice velocity; per thread and per spreading
+    /// run a buffer of `SLAB` planes (three per thread).
     pub fn memory_bytes(size: [usize; 3], vertices: usize) -> usize {
         let [nx, ny, nz] = size;
         let slabs = nz.div_ceil(SLAB);
