@@ -8,6 +8,21 @@
 // `!(x > 0.0)` is how parameter checks reject NaN along with out-of-range values: keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+/// A raw pointer shared by the rayon workers of one parallel pass whose accesses never overlap
+/// (each user says why at its `unsafe` blocks): the lattice sweeps, interpolation's output.
+#[derive(Clone, Copy)]
+pub(crate) struct SharedPtr<T>(pub(crate) *mut T);
+// SAFETY: sharing the address is harmless; every dereference is the user's to justify.
+unsafe impl<T> Send for SharedPtr<T> {}
+unsafe impl<T> Sync for SharedPtr<T> {}
+
+impl<T> SharedPtr<T> {
+    /// Element `i` (a method, so that closures capture the whole `SharedPtr`, not its field).
+    pub(crate) fn at(self, i: usize) -> *mut T {
+        self.0.wrapping_add(i)
+    }
+}
+
 pub mod bench;
 pub mod check;
 pub mod contact;

@@ -552,19 +552,9 @@ impl Coupler {
         let (order, starts, u) = (&self.order[..], &self.starts[..], &self.u[..]);
         let slabs = starts.len() - 1;
         let per = slabs_per_run(slabs);
-        /// `out`, written by the runs at the vertices of their own slabs.
-        #[derive(Clone, Copy)]
-        struct Out(*mut [f64; 3]);
-        // SAFETY: each vertex is in exactly one slab, so no two runs write the same element.
-        unsafe impl Send for Out {}
-        unsafe impl Sync for Out {}
-        impl Out {
-            /// Element `v` (a method, so that closures capture the whole `Out`).
-            fn at(self, v: usize) -> *mut [f64; 3] {
-                self.0.wrapping_add(v)
-            }
-        }
-        let dst = Out(out.as_mut_ptr());
+        // `out`, written by the runs at the vertices of their own slabs: each vertex is in
+        // exactly one slab, so no two runs write the same element.
+        let dst = crate::SharedPtr(out.as_mut_ptr());
         let kernel = const { Kernel::from_points(N as u8) };
         // The first node of the stencil of the vertex at `p` (wrapped in x and y, clamped in z).
         let corner = |p: &[f64; 3]| {

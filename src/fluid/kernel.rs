@@ -32,6 +32,9 @@
 //! vectorises the collision across nodes. Periodicity in y is in the per-row pointer set-up.
 
 use super::{C, OPP, W};
+// The sweep's workers share the lattice through a `SharedPtr` (see the module doc for why the
+// accesses of different nodes never overlap).
+use crate::SharedPtr;
 use rayon::prelude::*;
 
 /// Nodes per vectorised chunk along x.
@@ -718,13 +721,6 @@ fn drive(
     left.dedup();
     left
 }
-
-/// A raw pointer that may be shared by the rayon workers of one sweep (see the module doc for why
-/// the accesses of different nodes never overlap).
-#[derive(Clone, Copy)]
-struct SharedPtr<T>(*mut T);
-unsafe impl<T> Send for SharedPtr<T> {}
-unsafe impl<T> Sync for SharedPtr<T> {}
 
 /// Force input of one sweep: a per-node field (canonical index) and/or a uniform body force.
 #[derive(Clone, Copy)]
