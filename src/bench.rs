@@ -391,7 +391,8 @@ pub struct IbmTiming {
     pub spread_ms: f64,
     /// Interpolation (the gather from the lattice velocity), ms.
     pub interpolate_ms: f64,
-    /// The lattice velocity: what it adds to the fluid step that takes it, ms.
+    /// The lattice velocity: what it adds to the fluid step that takes it, ms (median over
+    /// alternated pairs of steps with and without it).
     pub velocity_ms: f64,
     /// Vertices spread and interpolated per second (millions), all threads.
     pub mvertices_per_s: f64,
@@ -445,23 +446,26 @@ pub fn ibm(
         }
         let spread = ms(t);
         // The fluid step with the velocity and without it, two steps (an even and an odd one)
-        // of each in turn, so that both see the same machine.
-        let (mut plain, mut with) = (0.0, 0.0);
+        // of each in turn, so that both see the same machine; the velocity's cost is the
+        // median of the pairs' differences (a shared machine's swings move whole pairs, not
+        // the difference within one).
         let nodes = fluid.nodes();
-        for _ in 0..steps.div_ceil(2) {
-            let t = Instant::now();
-            fluid.step();
-            fluid.step();
-            plain += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            for _ in 0..2 {
-                let (rows, u) = coupler.velocity_out(nodes);
-                fluid.step_with_velocity(rows, u);
-            }
-            with += t.elapsed().as_secs_f64();
-        }
-        let pairs = (2 * steps.div_ceil(2)) as f64;
-        let velocity = (with - plain).max(0.0) * 1e3 / pairs;
+        let mut diffs: Vec<f64> = (0..steps.div_ceil(2))
+            .map(|_| {
+                let t = Instant::now();
+                fluid.step();
+                fluid.step();
+                let plain = t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                for _ in 0..2 {
+                    let (rows, u) = coupler.velocity_out(nodes);
+                    fluid.step_with_velocity(rows, u);
+                }
+                (t.elapsed().as_secs_f64() - plain) * 1e3 / 2.0
+            })
+            .collect();
+        diffs.sort_by(f64::total_cmp);
+        let velocity = diffs.get(diffs.len() / 2).map_or(0.0, |d| d.max(0.0));
         let t = Instant::now();
         for _ in 0..steps {
             coupler.interpolate(kernel, size, &c.x, &mut c.u);
