@@ -96,9 +96,25 @@ pub struct Measured {
     pub kappa_v: Option<Limit>,
     /// Wall-layer spring (force per length), upper, lattice units.
     pub wall_spring: Option<Limit>,
+    /// κ_α Δt²/(ρ Δx³) in a dense suspension (measured at 45 %), upper.
+    pub suspension_kappa_alpha: Option<Limit>,
 }
 
 impl Measured {
+    /// The limit to hold a scene to: a dense suspension's where one was measured and is the
+    /// tighter (the measured ones are well below one cell's), with `true` when it is chosen.
+    fn for_scene(
+        one: Option<Limit>,
+        dense: Option<Limit>,
+        suspension: bool,
+    ) -> (Option<Limit>, bool) {
+        match (one, dense.filter(|_| suspension)) {
+            (Some(a), Some(b)) if b.stable < a.stable => (Some(b), true),
+            (None, Some(b)) => (Some(b), true),
+            (a, _) => (a, false),
+        }
+    }
+
     /// Parses the text of a `stability.toml`.
     pub fn parse(text: &str) -> Result<Measured, String> {
         let t: toml::Table = text.parse().map_err(|e| format!("stability.toml: {e}"))?;
@@ -128,6 +144,7 @@ impl Measured {
             kappa_a: lim("kappa_a_max"),
             kappa_v: lim("kappa_v_max"),
             wall_spring: lim("wall_spring_max"),
+            suspension_kappa_alpha: lim("suspension_kappa_alpha_max"),
         })
     }
 
@@ -448,6 +465,8 @@ impl Check {
         let mut unmapped = Vec::new();
         let mut row = |k: &str, v: String| derived.push((k.to_string(), v));
         let mut memory = Vec::new();
+        // Several cells: the suspension limits of the map apply where tighter.
+        let mut suspension = false;
         if let Some(b) = plan.box_size {
             let tau = plan.fluid.tau;
             let nu = crate::fluid::nu_from_tau(tau);
@@ -520,6 +539,7 @@ impl Check {
                 let steps = plan.total_steps();
                 row("steps", format!("{steps} (strain {:.2})", steps as f64 * g));
                 let g = CellGeometry::of(c, b, plan.seed);
+                suspension = g.cells() > 1;
                 if g.cells() > 1 {
                     row(
                         "cells",
@@ -564,6 +584,13 @@ impl Check {
                 row("kappa_S dt^2/(rho dx^3)", sig(xs));
                 row("kappa_alpha dt^2/(rho dx^3)", sig(xa));
                 row("kappa_B dt^2/(rho dx^3 l^2)", sig(xb));
+                let (lim_a, dense) =
+                    Measured::for_scene(m.kappa_alpha, m.suspension_kappa_alpha, suspension);
+                let what_a = if dense {
+                    "κ_α Δt²/(ρ Δx³) in a suspension (measured at 45 %)"
+                } else {
+                    "κ_α Δt²/(ρ Δx³)"
+                };
                 verdicts.extend(upper_verdict(
                     "kappa_s",
                     "κ_S Δt²/(ρ Δx³)",
@@ -573,9 +600,9 @@ impl Check {
                 ));
                 verdicts.extend(upper_verdict(
                     "kappa_alpha",
-                    "κ_α Δt²/(ρ Δx³)",
+                    what_a,
                     xa,
-                    m.kappa_alpha,
+                    lim_a,
                     "a smaller cells.kappa_alpha (local area is then held more loosely; κ_A still holds the total area)",
                 ));
                 verdicts.extend(upper_verdict(

@@ -44,8 +44,13 @@ fn no_nan(dir: &Path) {
 
 /// `rheoscope check single-cell` with `sets`: its exit code and stderr.
 fn check(sets: &[&str]) -> (Option<i32>, String) {
+    check_preset("single-cell", sets)
+}
+
+/// `rheoscope check PRESET` with `sets`: its exit code and stderr.
+fn check_preset(preset: &str, sets: &[&str]) -> (Option<i32>, String) {
     let mut cmd = Command::cargo_bin("rheoscope").expect("binary built");
-    cmd.args(["check", "single-cell"]);
+    cmd.args(["check", preset]);
     for s in sets {
         cmd.args(["--set", s]);
     }
@@ -166,6 +171,27 @@ fn stiff_area_modulus_100() {
         1000,
         Expect::Refused("kappa_alpha"),
     );
+}
+
+/// κ_α = 2 is inside one cell's map (stable up to 3, and 5 ran) but not a dense suspension's:
+/// `suspension-ht45` forced at κ_α = 2 blew up at steps 1100 and 1000 for seeds 1 and 2, so
+/// `check` holds suspensions to their own measured limit (1.25, data/stability.toml) and says so.
+#[test]
+fn area_modulus_2_is_refused_in_a_dense_suspension_only() {
+    let (c, e) = check(&["cells.kappa_alpha=2", U]);
+    assert_eq!(c, Some(0), "one cell at κ_α = 2 is inside the map\n{e}");
+    let (c, e) = check_preset("suspension-ht45", &["cells.kappa_alpha=2"]);
+    assert_eq!(
+        c,
+        Some(3),
+        "a 45 % suspension at κ_α = 2 must be refused\n{e}"
+    );
+    assert!(
+        e.contains("kappa_alpha = 2") && e.contains("in a suspension") && e.contains("1.25"),
+        "the refusal names the suspension limit:\n{e}"
+    );
+    let (c, e) = check_preset("suspension-ht45", &[]);
+    assert_eq!(c, Some(0), "the preset itself (κ_α = 1) passes\n{e}");
 }
 
 #[test]

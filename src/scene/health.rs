@@ -126,12 +126,22 @@ pub fn check(
             }
         }
         // A vertex outrunning the fluid's speed limit: the explicit membrane update went
-        // unstable (reported before the shape checks, which a blow-up trips as well).
+        // unstable (reported before the shape checks, which a blow-up trips as well). The
+        // fastest is named (a NaN first), not the first in index order: by the next check a
+        // blow-up has usually spread through the fluid to every cell.
+        let mut worst: Option<(usize, f64)> = None;
         for (i, u) in c.u.iter().enumerate() {
             let speed = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-            if !(speed <= lim.max_speed) {
-                return Some(issue("vertex_speed", Place::Vertex { cell: i / nv, vertex: i % nv }, speed, "a vertex moved faster than the speed limit (spacings per step): the membrane forces went unstable under the explicit time step, usually a stiff local mode (κ_α on strongly sheared triangles of a coarse mesh, or κ_rep); refine the cells (r ≥ 6 in dense suspensions), or lower κ_α, κ_rep or the shear rate"));
+            if speed.is_nan() {
+                worst = Some((i, speed));
+                break;
             }
+            if speed > lim.max_speed && worst.is_none_or(|w| speed > w.1) {
+                worst = Some((i, speed));
+            }
+        }
+        if let Some((i, speed)) = worst {
+            return Some(issue("vertex_speed", Place::Vertex { cell: i / nv, vertex: i % nv }, speed, "a vertex moved faster than the speed limit (spacings per step): the membrane forces went unstable under the explicit time step, usually a stiff local mode (κ_α on strongly sheared triangles of a coarse mesh, or κ_rep); refine the cells (r ≥ 6 in dense suspensions), or lower κ_α (in dense suspensions ≤ 1.25, measured), κ_rep or the shear rate"));
         }
         let tris = &c.reference.triangles;
         for cell in 0..c.n_cells {
@@ -274,10 +284,12 @@ mod tests {
 
     /// A blown-up vertex is named as such (its speed), not as the folds it also causes: the
     /// speed check runs before the shape checks. 0.5 > the 0.4 limit; the shape is untouched.
+    /// Of two runaways the faster is named, not the first in index order (vertex 3, 0.45).
     #[test]
     fn runaway_vertex_is_reported_before_shape_checks() {
         let mut w = world();
         let c = w.cells.as_mut().unwrap();
+        c.u[3] = [0.45, 0.0, 0.0];
         c.u[11] = [0.3, -0.4, 0.0];
         let i = check(&w, &HealthLimits::default(), &mut HealthScratch::default()).unwrap();
         assert_eq!(i.check, "vertex_speed");
