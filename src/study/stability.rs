@@ -6,7 +6,12 @@
 //! Held fixed in every case unless swept: the `single-cell` preset (r = 4, n = 4, 24×16×24,
 //! BGK τ = 1, moduli (κ_S, κ_B, κ_α, κ_A, κ_V) = (0.02, 8e-4, 1, 1, 1), kernel φ2) and its
 //! **wall speed** U = 0.018 (γ̇ = 1.5e-3), not its Ca: changing κ_S or τ at a fixed Ca would
-//! change the shear too and mix the fluid's limits into the membrane's.
+//! change the shear too and mix the fluid's limits into the membrane's. The wall-layer spring
+//! is swept with `cells.wall_layer = true` (four tied cells besides the free one).
+//!
+//! A second base point is a dense suspension, the `suspension-ht45` preset as it is (30³, 45 %,
+//! r = 6, n = 6, U = 0.03, its own 4000 steps), with κ_α swept over three seeds: its limit there
+//! is a quarter of one cell's, and `check` holds scenes with several cells to it.
 //!
 //! Dimensionless numbers. The first guess, a viscous relaxation per step κ Δt/(η ℓ), is refuted
 //! by the map: at the base moduli τ = 0.505 runs (κ_α Δt/(η ℓ) ≈ 570) while κ_α = 10 at τ = 1
@@ -36,6 +41,10 @@ const BASE_KA: f64 = 1.0;
 const BASE_KB: f64 = 8e-4;
 const BASE_R: f64 = 4.0;
 const BASE_N: usize = 4;
+/// The dense-suspension base point: the preset, and the seeds each of its values runs with (a
+/// value is stable only if every seed ran).
+const SUSPENSION_PRESET: &str = "suspension-ht45";
+const SUSPENSION_SEEDS: [u64; 3] = [1, 2, 3];
 
 /// Approximate mean mesh edge (lattice spacings) of a cell of radius `r` and mesh frequency `n`:
 /// the icosphere edge ≈ 1.05 r/n (the RBC map shortens some edges). `check` uses the same.
@@ -66,6 +75,21 @@ pub struct Case {
     pub kernel: u8,
     /// Mesh frequency.
     pub mesh_frequency: usize,
+    /// κ_A.
+    pub kappa_a: f64,
+    /// κ_V.
+    pub kappa_v: f64,
+    /// Wall-layer spring, with `cells.wall_layer = true` (None: the preset's, no wall layers).
+    pub wall_spring: Option<f64>,
+    /// The preset the case runs: `single-cell`, or the suspension base point (which keeps its
+    /// own settings but the swept κ_α and the seed).
+    pub preset: &'static str,
+    /// `scene.seed`.
+    pub seed: u64,
+    /// Cell radius (for the mesh edge) and box height (for Ca), the preset's.
+    pub radius: f64,
+    /// Box height L_z.
+    pub height: f64,
     /// Outcome: `stable`, `unstable`, `refused` or `error`.
     pub outcome: String,
     /// Step of the failed health check (or the last step).
@@ -89,6 +113,13 @@ impl Case {
             kappa_b: BASE_KB,
             kernel: 2,
             mesh_frequency: BASE_N,
+            kappa_a: 1.0,
+            kappa_v: 1.0,
+            wall_spring: None,
+            preset: "single-cell",
+            seed: 1,
+            radius: BASE_R,
+            height: 24.0,
             outcome: String::new(),
             step: 0,
             message: String::new(),
@@ -101,7 +132,7 @@ impl Case {
     }
     /// Mesh edge ℓ.
     pub fn edge(&self) -> f64 {
-        mesh_edge(BASE_R, self.mesh_frequency)
+        mesh_edge(self.radius, self.mesh_frequency)
     }
     /// κ_S Δt²/(ρ Δx³) (lattice units: κ_S).
     pub fn xs(&self) -> f64 {
@@ -125,12 +156,42 @@ impl Case {
     }
     /// Ca = η γ̇ r/κ_S.
     pub fn ca(&self) -> f64 {
-        self.eta() * 2.0 * self.wall_speed / 24.0 * BASE_R / self.kappa_s
+        self.eta() * 2.0 * self.wall_speed / self.height * self.radius / self.kappa_s
     }
     fn stable(&self) -> bool {
         self.outcome == "stable"
     }
+    /// The suspension base point at κ_α and a seed: the preset's own values, recorded.
+    fn suspension(kappa_alpha: f64, seed: u64) -> Case {
+        Case {
+            name: format!("suspension-kappa_alpha-{kappa_alpha}-seed{seed}"),
+            wall_speed: 0.03,
+            kappa_alpha,
+            kappa_b: 0.0018,
+            mesh_frequency: 6,
+            preset: SUSPENSION_PRESET,
+            seed,
+            radius: 6.0,
+            height: 30.0,
+            ..Case::base("suspension-kappa_alpha")
+        }
+    }
     fn overrides(&self) -> Vec<Override> {
+        let mut v = vec![];
+        if self.preset == SUSPENSION_PRESET {
+            v.push(("cells.kappa_alpha", format!("{}", self.kappa_alpha)));
+            v.push(("scene.seed", format!("{}", self.seed)));
+        } else {
+            v.extend(self.single_cell_overrides());
+        }
+        v.into_iter()
+            .map(|(k, s)| Override {
+                key: k.into(),
+                value: parse_value(&s),
+            })
+            .collect()
+    }
+    fn single_cell_overrides(&self) -> Vec<(&'static str, String)> {
         let mut v = vec![
             ("fluid.tau", format!("{}", self.tau)),
             ("flow.wall_speed", format!("{}", self.wall_speed)),
@@ -139,6 +200,8 @@ impl Case {
             ("cells.kappa_b", format!("{}", self.kappa_b)),
             ("cells.mesh_frequency", format!("{}", self.mesh_frequency)),
             ("coupling.kernel", format!("\"phi{}\"", self.kernel)),
+            ("cells.kappa_a", format!("{}", self.kappa_a)),
+            ("cells.kappa_v", format!("{}", self.kappa_v)),
             ("run.steps", format!("{STEPS}")),
             ("run.sample_every", "50".into()),
         ];
@@ -146,12 +209,11 @@ impl Case {
             v.push(("fluid.collision", "\"trt\"".into()));
             v.push(("fluid.magic", "0.25".into()));
         }
-        v.into_iter()
-            .map(|(k, s)| Override {
-                key: k.into(),
-                value: parse_value(&s),
-            })
-            .collect()
+        if let Some(k) = self.wall_spring {
+            v.push(("cells.wall_layer", "true".into()));
+            v.push(("cells.wall_spring", format!("{k}")));
+        }
+        v
     }
 }
 
@@ -187,6 +249,32 @@ pub fn cases(quick: bool) -> Vec<Case> {
         c.kappa_b = kb;
         c.name = format!("kappa_b-{kb}");
         out.push(c);
+    }
+    for (sweep, full, q) in [
+        (
+            "kappa_a",
+            &[2.0, 3.0, 5.0, 10.0, 100.0][..],
+            &[5.0, 10.0][..],
+        ),
+        ("kappa_v", &[2.0, 3.0, 4.0, 5.0, 10.0], &[3.0, 5.0]),
+        ("wall_spring", &[0.1, 1.0, 3.0, 5.0], &[1.0, 3.0]),
+    ] {
+        for x in pick(full, q) {
+            let mut c = Case::base(sweep);
+            match sweep {
+                "kappa_a" => c.kappa_a = x,
+                "kappa_v" => c.kappa_v = x,
+                _ => c.wall_spring = Some(x),
+            }
+            c.name = format!("{sweep}-{x}");
+            out.push(c);
+        }
+    }
+    let seeds: &[u64] = if quick { &[1] } else { &SUSPENSION_SEEDS };
+    for ka in pick(&[1.0, 1.25, 1.5, 2.0, 3.0], &[1.25, 2.0]) {
+        for &seed in seeds {
+            out.push(Case::suspension(ka, seed));
+        }
     }
     for coll in ["bgk", "trt"] {
         for tau in pick(
@@ -258,7 +346,7 @@ fn step_of(msg: &str) -> Option<u64> {
 
 fn run_case(c: &mut Case, out: &Path) {
     let req = RunRequest {
-        preset: "single-cell".into(),
+        preset: c.preset.into(),
         overrides: c.overrides(),
         out: Some(out.join("cases").join(&c.name)),
         force: true,
@@ -370,6 +458,34 @@ pub fn boundaries(cases: &[Case]) -> Vec<(&'static str, Option<Bound>, String)> 
         upper(&pts(cases, "kappa_alpha", |c| Some(c.xa()))),
         "largest stable κ_α Δt²/(ρ Δx³) (κ_α sweep at τ = 1)".into(),
     ));
+    for (key, sweep, f, what) in [
+        (
+            "kappa_a_max",
+            "kappa_a",
+            (|c: &Case| c.kappa_a) as fn(&Case) -> f64,
+            "largest stable κ_A (κ_A sweep, r = 4)",
+        ),
+        (
+            "kappa_v_max",
+            "kappa_v",
+            |c| c.kappa_v,
+            "largest stable κ_V (κ_V sweep, r = 4)",
+        ),
+        (
+            "wall_spring_max",
+            "wall_spring",
+            |c| c.wall_spring.unwrap_or(0.0),
+            "largest stable wall-layer spring (r = 4, cells.wall_layer = true)",
+        ),
+        (
+            "suspension_kappa_alpha_max",
+            "suspension-kappa_alpha",
+            |c| c.xa(),
+            "largest stable κ_α Δt²/(ρ Δx³) in a dense suspension (suspension-ht45 as it is; stable: every seed ran)",
+        ),
+    ] {
+        rows.push((key, upper(&pts(cases, sweep, |c| Some(f(c)))), what.into()));
+    }
     rows.push((
         "kappa_b_over_edge2_max",
         upper(&pts(cases, "kappa_b", |c| Some(c.xb()))),
@@ -413,7 +529,9 @@ pub fn limits_toml(cases: &[Case], quick: bool) -> String {
         "# Measured stability limits (PHYSICS.md §8), compiled into `rheoscope check`.\n\
          # Written by `rheoscope study stability{}` on {} ({} cases, {STEPS} steps each,\n\
          # base point: the single-cell preset r = 4, n = 4, 24x16x24, BGK tau = 1,\n\
-         # moduli (kS, kB, ka, kA, kV) = (0.02, 8e-4, 1, 1, 1), wall speed held at {BASE_WALL_SPEED}).\n\
+         # moduli (kS, kB, ka, kA, kV) = (0.02, 8e-4, 1, 1, 1), wall speed held at {BASE_WALL_SPEED};\n\
+         # the wall-layer spring with cells.wall_layer = true; `suspension_*`: the {SUSPENSION_PRESET}\n\
+         # preset as it is (30^3, 45 %, r = 6, n = 6, U = 0.03, 4000 steps), seeds {seeds}).\n\
          # Membrane numbers: kS dt^2/(rho dx^3), ka dt^2/(rho dx^3), kB dt^2/(rho dx^3 edge^2), edge = 1.05 r/n\n\
          # (lattice units: kS, ka, kB/edge^2); the viscous kappa dt/(eta edge) does not describe the map.\n\
          # `<key>` is the last stable value before the first unstable one, `<key>_unstable`\n\
@@ -421,7 +539,8 @@ pub fn limits_toml(cases: &[Case], quick: bool) -> String {
          # is then `<key>` itself).\n\n[limits]\n",
         if quick { " --quick" } else { "" },
         crate::io::utc_stamp(),
-        cases.len()
+        cases.len(),
+        seeds = if quick { "1".to_string() } else { format!("{SUSPENSION_SEEDS:?}") },
     );
     for (k, b, comment) in boundaries(cases) {
         let _ = writeln!(s, "# {comment}");
@@ -459,11 +578,11 @@ pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
             c.message.chars().take(90).collect::<String>()
         );
     }
-    let mut csv = String::from("case,sweep,tau,collision,wall_speed,kappa_s,kappa_alpha,kappa_b,kernel,mesh_frequency,edge,eta,ca,ks_inertial,ka_inertial,kb_over_edge2,ks_over_eta_edge,ka_over_eta_edge,outcome,step,message,wall_seconds\n");
+    let mut csv = String::from("case,sweep,tau,collision,wall_speed,kappa_s,kappa_alpha,kappa_b,kernel,mesh_frequency,edge,eta,ca,ks_inertial,ka_inertial,kb_over_edge2,ks_over_eta_edge,ka_over_eta_edge,outcome,step,message,wall_seconds,preset,seed,kappa_a,kappa_v,wall_spring\n");
     for c in &all {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},phi{},{},{:.4},{:.6},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{},{},\"{}\",{:.2}",
+            "{},{},{},{},{},{},{},{},phi{},{},{:.4},{:.6},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{},{},\"{}\",{:.2},{},{},{},{},{}",
             c.name,
             c.sweep,
             c.tau,
@@ -485,13 +604,18 @@ pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
             c.outcome,
             c.step,
             c.message.replace('"', "'"),
-            c.wall_seconds
+            c.wall_seconds,
+            c.preset,
+            c.seed,
+            c.kappa_a,
+            c.kappa_v,
+            c.wall_spring.map(|k| k.to_string()).unwrap_or_default()
         );
     }
     let mut md = format!(
         "# Stability map\n\n`rheoscope study stability{}`, {n} cases of {STEPS} steps, forced past the check. Base: the \
          `single-cell` preset (r = 4, n = 4, 24×16×24, BGK τ = 1, moduli (κ_S, κ_B, κ_α, κ_A, κ_V) = (0.02, 8e-4, 1, 1, 1), φ2); \
-         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
+         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. The `suspension-kappa_alpha` cases run the `{SUSPENSION_PRESET}` preset as it is (30³, 45 %, r = 6, n = 6, U = 0.03, 4000 steps) but for κ_α and the seed. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
          ## Boundaries\n\n| limit | value | first unstable | from |\n|---|---|---|---|\n",
         if quick { " --quick" } else { "" }
     );
@@ -598,5 +722,31 @@ mod tests {
             step_of("failed at cell 0 (value 1) at step 350, strain"),
             Some(350)
         );
+    }
+
+    /// A suspension value is stable only if every seed ran: 1.5 ran for seed 1 and not for
+    /// seed 2, so the boundary is 1.25 / 1.5 (the session-19 runs), and `check` reads it back.
+    #[test]
+    fn suspension_bound_needs_every_seed() {
+        let mut cases: Vec<Case> = cases(false)
+            .into_iter()
+            .filter(|c| c.sweep == "suspension-kappa_alpha")
+            .collect();
+        assert_eq!(cases.len(), 5 * SUSPENSION_SEEDS.len());
+        assert!(cases.iter().all(|c| c.preset == SUSPENSION_PRESET));
+        for c in cases.iter_mut() {
+            let bad = c.kappa_alpha >= 2.0 || (c.kappa_alpha == 1.5 && c.seed == 2);
+            c.outcome = if bad { "unstable" } else { "stable" }.into();
+        }
+        let rows = boundaries(&cases);
+        let b = rows
+            .iter()
+            .find(|r| r.0 == "suspension_kappa_alpha_max")
+            .and_then(|r| r.1)
+            .expect("a bound");
+        assert_eq!((b.value, b.first_unstable), (1.25, Some(1.5)));
+        let m = crate::check::Measured::parse(&limits_toml(&cases, false)).unwrap();
+        let l = m.suspension_kappa_alpha.expect("read back");
+        assert_eq!((l.stable, l.unstable), (1.25, Some(1.5)));
     }
 }
