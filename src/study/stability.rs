@@ -177,13 +177,14 @@ impl Case {
         }
     }
     fn overrides(&self) -> Vec<Override> {
-        let mut v = vec![];
-        if self.preset == SUSPENSION_PRESET {
-            v.push(("cells.kappa_alpha", format!("{}", self.kappa_alpha)));
-            v.push(("scene.seed", format!("{}", self.seed)));
+        let v = if self.preset == SUSPENSION_PRESET {
+            vec![
+                ("cells.kappa_alpha", format!("{}", self.kappa_alpha)),
+                ("scene.seed", format!("{}", self.seed)),
+            ]
         } else {
-            v.extend(self.single_cell_overrides());
-        }
+            self.single_cell_overrides()
+        };
         v.into_iter()
             .map(|(k, s)| Override {
                 key: k.into(),
