@@ -141,7 +141,7 @@ pub fn check(
             }
         }
         if let Some((i, speed)) = worst {
-            return Some(issue("vertex_speed", Place::Vertex { cell: i / nv, vertex: i % nv }, speed, "a vertex moved faster than the speed limit (spacings per step): the membrane forces went unstable under the explicit time step, usually a stiff local mode (κ_α on strongly sheared triangles of a coarse mesh, or κ_rep); refine the cells (r ≥ 6 in dense suspensions), or lower κ_α (in dense suspensions ≤ 1.25, measured), κ_rep or the shear rate"));
+            return Some(issue("vertex_speed", Place::Vertex { cell: i / nv, vertex: i % nv }, speed, "a vertex moved faster than the speed limit (spacings per step): the membrane forces went unstable under the explicit time step, usually a stiff local mode (κ_α on strongly sheared triangles of a coarse mesh, or κ_rep); refine the cells (r ≥ 6 in dense suspensions), or lower κ_α (dense suspensions have a lower limit: `rheoscope check` gives it), κ_rep or the shear rate"));
         }
         let tris = &c.reference.triangles;
         for cell in 0..c.n_cells {

@@ -161,20 +161,39 @@ impl Case {
     fn stable(&self) -> bool {
         self.outcome == "stable"
     }
-    /// The suspension base point at κ_α and a seed: the preset's own values, recorded.
+    /// The suspension base point at κ_α and a seed, with the preset's own values recorded
+    /// (read from the built-in preset, so they follow it).
     fn suspension(kappa_alpha: f64, seed: u64) -> Case {
+        let plan = crate::preset::Plan::load(SUSPENSION_PRESET, &[])
+            .expect("the built-in suspension preset loads");
+        let c = plan
+            .cells
+            .as_ref()
+            .expect("the suspension preset has cells");
         Case {
             name: format!("suspension-kappa_alpha-{kappa_alpha}-seed{seed}"),
-            wall_speed: 0.03,
+            tau: plan.fluid.tau,
+            wall_speed: plan.wall_speed(),
+            kappa_s: c.kappa_s,
             kappa_alpha,
-            kappa_b: 0.0018,
-            mesh_frequency: 6,
+            kappa_b: c.kappa_b,
+            kappa_a: c.kappa_a,
+            kappa_v: c.kappa_v,
+            mesh_frequency: c.mesh_frequency,
             preset: SUSPENSION_PRESET,
             seed,
-            radius: 6.0,
-            height: 30.0,
+            radius: c.radius,
+            height: plan.box_size.map_or(0.0, |b| b[2] as f64),
             ..Case::base("suspension-kappa_alpha")
         }
+    }
+    /// The suspension base point in words, from its recorded values.
+    fn suspension_base() -> String {
+        let c = Case::suspension(1.0, 1);
+        format!(
+            "L_z = {}, r = {}, n = {}, τ = {}, U = {}",
+            c.height, c.radius, c.mesh_frequency, c.tau, c.wall_speed
+        )
     }
     fn overrides(&self) -> Vec<Override> {
         let v = if self.preset == SUSPENSION_PRESET {
@@ -532,7 +551,7 @@ pub fn limits_toml(cases: &[Case], quick: bool) -> String {
          # base point: the single-cell preset r = 4, n = 4, 24x16x24, BGK tau = 1,\n\
          # moduli (kS, kB, ka, kA, kV) = (0.02, 8e-4, 1, 1, 1), wall speed held at {BASE_WALL_SPEED};\n\
          # the wall-layer spring with cells.wall_layer = true; `suspension_*`: the {SUSPENSION_PRESET}\n\
-         # preset as it is (30^3, 45 %, r = 6, n = 6, U = 0.03, 4000 steps), seeds {seeds}).\n\
+         # preset as it is ({base}, its own run length), seeds {seeds}).\n\
          # Membrane numbers: kS dt^2/(rho dx^3), ka dt^2/(rho dx^3), kB dt^2/(rho dx^3 edge^2), edge = 1.05 r/n\n\
          # (lattice units: kS, ka, kB/edge^2); the viscous kappa dt/(eta edge) does not describe the map.\n\
          # `<key>` is the last stable value before the first unstable one, `<key>_unstable`\n\
@@ -542,6 +561,7 @@ pub fn limits_toml(cases: &[Case], quick: bool) -> String {
         crate::io::utc_stamp(),
         cases.len(),
         seeds = if quick { "1".to_string() } else { format!("{SUSPENSION_SEEDS:?}") },
+        base = Case::suspension_base(),
     );
     for (k, b, comment) in boundaries(cases) {
         let _ = writeln!(s, "# {comment}");
@@ -616,9 +636,10 @@ pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
     let mut md = format!(
         "# Stability map\n\n`rheoscope study stability{}`, {n} cases of {STEPS} steps, forced past the check. Base: the \
          `single-cell` preset (r = 4, n = 4, 24×16×24, BGK τ = 1, moduli (κ_S, κ_B, κ_α, κ_A, κ_V) = (0.02, 8e-4, 1, 1, 1), φ2); \
-         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. The `suspension-kappa_alpha` cases run the `{SUSPENSION_PRESET}` preset as it is (30³, 45 %, r = 6, n = 6, U = 0.03, 4000 steps) but for κ_α and the seed. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
+         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. The `suspension-kappa_alpha` cases run the `{SUSPENSION_PRESET}` preset as it is ({}, its own run length) but for κ_α and the seed. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
          ## Boundaries\n\n| limit | value | first unstable | from |\n|---|---|---|---|\n",
-        if quick { " --quick" } else { "" }
+        if quick { " --quick" } else { "" },
+        Case::suspension_base()
     );
     for (k, b, comment) in boundaries(&all) {
         let _ = writeln!(
