@@ -350,11 +350,11 @@ fn fit_verdicts(plan: &Plan, c: &crate::preset::CellsPlan, g: &CellGeometry) -> 
                     "the haematocrit gives no cell in this box: raise cells.hematocrit or give cells.count".into(),
                 ));
             }
-            if g.free_cells > 1 && c.shape == crate::preset::Shape::Rbc {
-                v.push(coarse_suspension_verdict(c.radius));
-            }
             let vbox = lx * ly * lz;
             let ht = g.free_cells as f64 * g.volume / vbox;
+            if g.free_cells > 1 && c.shape == crate::preset::Shape::Rbc {
+                v.push(coarse_suspension_verdict(c.radius, ht));
+            }
             v.push(fit_verdict(
                 "hematocrit",
                 ht,
@@ -389,15 +389,22 @@ fn fit_verdicts(plan: &Plan, c: &crate::preset::CellsPlan, g: &CellGeometry) -> 
 
 /// Smallest RBC radius that held its shape in sheared suspensions (lattice spacings).
 const SUSPENSION_MIN_RADIUS: f64 = 6.0;
+/// The paper's cell radius, and the haematocrit from which r below it is warned for long runs.
+const PAPER_RADIUS: f64 = 9.0;
+const DENSE_HT: f64 = 0.4;
 
 /// Biconcave cells of r < 6 in a suspension crease and fold where neighbours press. Measured at
 /// Ca = 0.1 up to strain 8 with edges ≈ 1: r = 4 folded at 45 % (strain 3.3 and 4.1) and at 35 %
 /// (strain ≈ 5, both packings with the packer's bending floor); r = 5 at 35 % on one seed of
 /// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 two of two at
 /// 45 %. The dimple of r = 4 is 0.8 spacings thick, under the IB kernel's reach. A warning, not a
-/// refusal: short and dilute runs of coarse cells finish.
-fn coarse_suspension_verdict(radius: f64) -> Verdict {
+/// refusal: short and dilute runs of coarse cells finish. Over 20 strain units (session 20,
+/// `suspension-ht45`, the paper's moduli, seeds 1–6) r = 6 at 45 % ran for three seeds, folded
+/// for two (strain 4.4 and 10.6) and blew up for one (8.4), so dense scenes below the paper's
+/// r = 9 are warned too.
+fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict {
     let ok = radius >= SUSPENSION_MIN_RADIUS;
+    let dense = hematocrit >= DENSE_HT && radius < PAPER_RADIUS;
     Verdict {
         name: "cell_radius",
         value: radius,
@@ -405,11 +412,18 @@ fn coarse_suspension_verdict(radius: f64) -> Verdict {
             "r ≥ {SUSPENSION_MIN_RADIUS} for biconcave cells in a suspension (warned, not refused)"
         ),
         ok: true,
-        warning: (!ok).then(|| {
-            format!(
+        warning: if !ok {
+            Some(format!(
                 "cell_radius: biconcave cells of r = {radius} in a suspension crease where neighbours press and usually fold within a few strain units (the health check then stops the run); use cells.radius ≥ {SUSPENSION_MIN_RADIUS} with cells.mesh_frequency = radius (edges ≈ 1 spacing)"
-            )
-        }),
+            ))
+        } else if dense {
+            Some(format!(
+                "cell_radius: at {:.0} % cells of r = {radius} may not last a long run: at 45 % r = 6 cells ran 20 strain units for three seeds of six at the paper's moduli, folded for two (at strain 4.4 and 10.6) and blew up for one (at 8.4); the health check stops such a run and keeps its last good snapshot; the paper's r = {PAPER_RADIUS} was not run that long here",
+                100.0 * hematocrit
+            ))
+        } else {
+            None
+        },
         way_out: String::new(),
         fit: false,
     }
@@ -587,7 +601,7 @@ impl Check {
                 let (lim_a, dense) =
                     Measured::for_scene(m.kappa_alpha, m.suspension_kappa_alpha, suspension);
                 let what_a = if dense {
-                    "κ_α Δt²/(ρ Δx³) in a suspension (measured at 45 %)"
+                    "κ_α Δt²/(ρ Δx³) in a suspension (measured at 45 % over 20 strain units)"
                 } else {
                     "κ_α Δt²/(ρ Δx³)"
                 };

@@ -175,7 +175,8 @@ fn stiff_area_modulus_100() {
 
 /// κ_α = 2 is inside one cell's map (stable up to 3, and 5 ran) but not a dense suspension's:
 /// `suspension-ht45` forced at κ_α = 2 blew up at steps 1100 and 1000 for seeds 1 and 2, so
-/// `check` holds suspensions to their own measured limit (1.25, data/stability.toml) and says so.
+/// `check` holds suspensions to their own measured limit (1, unstable at 1.25 over 20 strain
+/// units, data/stability.toml) and says so.
 #[test]
 fn area_modulus_2_is_refused_in_a_dense_suspension_only() {
     let (c, e) = check(&["cells.kappa_alpha=2", U]);
@@ -187,8 +188,16 @@ fn area_modulus_2_is_refused_in_a_dense_suspension_only() {
         "a 45 % suspension at κ_α = 2 must be refused\n{e}"
     );
     assert!(
-        e.contains("kappa_alpha = 2") && e.contains("in a suspension") && e.contains("1.25"),
+        e.contains("kappa_alpha = 2")
+            && e.contains("in a suspension")
+            && e.contains("unstable at 1.25"),
         "the refusal names the suspension limit:\n{e}"
+    );
+    let (c, e) = check_preset("suspension-ht45", &["cells.kappa_alpha=1.1"]);
+    assert_eq!(
+        c,
+        Some(3),
+        "κ_α = 1.1 is past the last value without a blow-up\n{e}"
     );
     let (c, e) = check_preset("suspension-ht45", &[]);
     assert_eq!(c, Some(0), "the preset itself (κ_α = 1) passes\n{e}");

@@ -163,7 +163,7 @@ pub fn check(
             for e in &c.reference.edges {
                 let cos = facet_cos(x, tris, e);
                 if cos < -0.9 {
-                    return Some(issue("triangle", Place::Triangle { cell, triangle: e.tri[0] as usize }, cos, "the membrane folded over (neighbouring facets inverted): the mesh is too coarse for the flow (in dense suspensions cells of r < 6 crease where neighbours press), or the bending modulus too small; use a finer mesh (r ≥ 6 with edges ≈ 1 spacing), a larger κ_B, or a lower shear rate"));
+                    return Some(issue("triangle", Place::Triangle { cell, triangle: e.tri[0] as usize }, cos, "the membrane folded over (neighbouring facets inverted): the mesh is too coarse for the flow (in dense suspensions coarse cells crease where neighbours press: r < 6 within a few strain units, r = 6 at 45 % after about 10), or the bending modulus too small; use a finer mesh (a larger r, with edges ≈ 1 spacing), a larger κ_B, or a lower shear rate"));
                 }
             }
             let v = crate::membrane::geometry::volume(x, tris);

@@ -9,9 +9,13 @@
 //! change the shear too and mix the fluid's limits into the membrane's. The wall-layer spring
 //! is swept with `cells.wall_layer = true` (four tied cells besides the free one).
 //!
-//! A second base point is a dense suspension, the `suspension-ht45` preset as it is (30³, 45 %,
-//! r = 6, n = 6, U = 0.03, its own 4000 steps), with κ_α swept over three seeds: its limit there
-//! is a quarter of one cell's, and `check` holds scenes with several cells to it.
+//! A second base point is a dense suspension, the `suspension-ht45` preset (30³, 45 %, r = 6,
+//! n = 6, U = 0.03) run for the paper's 20 strain units (10 000 steps), with κ_α swept over three
+//! seeds: its limit there is a third of one cell's, and `check` holds scenes with several cells to
+//! it. Over the preset's own 8 strain units κ_α = 1.25 ran for every seed; over 20 it blew up for
+//! one, so the longer run is the one that bounds production runs. A suspension case whose
+//! membrane folds over (r = 6 cells crease after ≈ 10 strain at 45 %, whatever κ_α) says nothing
+//! about κ_α's bound and counts as neither stable nor unstable.
 //!
 //! Dimensionless numbers. The first guess, a viscous relaxation per step κ Δt/(η ℓ), is refuted
 //! by the map: at the base moduli τ = 0.505 runs (κ_α Δt/(η ℓ) ≈ 570) while κ_α = 10 at τ = 1
@@ -41,10 +45,12 @@ const BASE_KA: f64 = 1.0;
 const BASE_KB: f64 = 8e-4;
 const BASE_R: f64 = 4.0;
 const BASE_N: usize = 4;
-/// The dense-suspension base point: the preset, and the seeds each of its values runs with (a
-/// value is stable only if every seed ran).
+/// The dense-suspension base point: the preset, the seeds each of its values runs with (a value
+/// is stable only if no seed blew up and one ran to the end) and the run length (the paper's).
 const SUSPENSION_PRESET: &str = "suspension-ht45";
 const SUSPENSION_SEEDS: [u64; 3] = [1, 2, 3];
+/// Strain units per suspension case in the full study; `--quick` keeps the preset's own 8.
+const SUSPENSION_STRAIN: f64 = 20.0;
 
 /// Approximate mean mesh edge (lattice spacings) of a cell of radius `r` and mesh frequency `n`:
 /// the icosphere edge ≈ 1.05 r/n (the RBC map shortens some edges). `check` uses the same.
@@ -86,11 +92,14 @@ pub struct Case {
     pub preset: &'static str,
     /// `scene.seed`.
     pub seed: u64,
+    /// `run.strain` for a suspension case (None: the preset's; single-cell cases run `STEPS`).
+    pub strain: Option<f64>,
     /// Cell radius (for the mesh edge) and box height (for Ca), the preset's.
     pub radius: f64,
     /// Box height L_z.
     pub height: f64,
-    /// Outcome: `stable`, `unstable`, `refused` or `error`.
+    /// Outcome: `stable`, `unstable`, `folded` (a suspension case whose membrane folded over:
+    /// no verdict on its modulus), `refused` or `error`.
     pub outcome: String,
     /// Step of the failed health check (or the last step).
     pub step: u64,
@@ -118,6 +127,7 @@ impl Case {
             wall_spring: None,
             preset: "single-cell",
             seed: 1,
+            strain: None,
             radius: BASE_R,
             height: 24.0,
             outcome: String::new(),
@@ -163,7 +173,7 @@ impl Case {
     }
     /// The suspension base point at κ_α and a seed, with the preset's own values recorded
     /// (read from the built-in preset, so they follow it).
-    fn suspension(kappa_alpha: f64, seed: u64) -> Case {
+    fn suspension(kappa_alpha: f64, seed: u64, strain: Option<f64>) -> Case {
         let plan = crate::preset::Plan::load(SUSPENSION_PRESET, &[])
             .expect("the built-in suspension preset loads");
         let c = plan
@@ -182,6 +192,7 @@ impl Case {
             mesh_frequency: c.mesh_frequency,
             preset: SUSPENSION_PRESET,
             seed,
+            strain,
             radius: c.radius,
             height: plan.box_size.map_or(0.0, |b| b[2] as f64),
             ..Case::base("suspension-kappa_alpha")
@@ -189,18 +200,22 @@ impl Case {
     }
     /// The suspension base point in words, from its recorded values.
     fn suspension_base() -> String {
-        let c = Case::suspension(1.0, 1);
+        let c = Case::suspension(1.0, 1, None);
         format!(
-            "L_z = {}, r = {}, n = {}, τ = {}, U = {}",
+            "L_z = {}, r = {}, n = {}, τ = {}, U = {}; {SUSPENSION_STRAIN} strain units, `--quick` the preset's own",
             c.height, c.radius, c.mesh_frequency, c.tau, c.wall_speed
         )
     }
     fn overrides(&self) -> Vec<Override> {
         let v = if self.preset == SUSPENSION_PRESET {
-            vec![
+            let mut v = vec![
                 ("cells.kappa_alpha", format!("{}", self.kappa_alpha)),
                 ("scene.seed", format!("{}", self.seed)),
-            ]
+            ];
+            if let Some(s) = self.strain {
+                v.push(("run.strain", format!("{s:?}")));
+            }
+            v
         } else {
             self.single_cell_overrides()
         };
@@ -290,10 +305,14 @@ pub fn cases(quick: bool) -> Vec<Case> {
             out.push(c);
         }
     }
-    let seeds: &[u64] = if quick { &[1] } else { &SUSPENSION_SEEDS };
+    let (seeds, strain): (&[u64], _) = if quick {
+        (&[1], None)
+    } else {
+        (&SUSPENSION_SEEDS, Some(SUSPENSION_STRAIN))
+    };
     for ka in pick(&[1.0, 1.25, 1.5, 2.0, 3.0], &[1.25, 2.0]) {
         for &seed in seeds {
-            out.push(Case::suspension(ka, seed));
+            out.push(Case::suspension(ka, seed, strain));
         }
     }
     for coll in ["bgk", "trt"] {
@@ -382,7 +401,13 @@ fn run_case(c: &mut Case, out: &Path) {
             c.step = o.world.step;
         }
         Err(AppError::Unstable(m)) => {
-            c.outcome = "unstable".into();
+            let fold = m.contains("health check `triangle`") && m.contains("folded over");
+            c.outcome = if fold && c.preset == SUSPENSION_PRESET {
+                "folded"
+            } else {
+                "unstable"
+            }
+            .into();
             c.step = step_of(&m).unwrap_or(0);
             c.message = m.split("; last good state").next().unwrap_or(&m).into();
         }
@@ -436,7 +461,7 @@ fn lower(points: &[(f64, bool)]) -> Option<Bound> {
 fn pts(cases: &[Case], sweep: &str, f: impl Fn(&Case) -> Option<f64>) -> Vec<(f64, bool)> {
     cases
         .iter()
-        .filter(|c| c.sweep == sweep && c.outcome != "error")
+        .filter(|c| c.sweep == sweep && c.outcome != "error" && c.outcome != "folded")
         .filter_map(|c| f(c).map(|x| (x, c.stable())))
         .collect()
 }
@@ -501,7 +526,7 @@ pub fn boundaries(cases: &[Case]) -> Vec<(&'static str, Option<Bound>, String)> 
             "suspension_kappa_alpha_max",
             "suspension-kappa_alpha",
             |c| c.xa(),
-            "largest stable κ_α Δt²/(ρ Δx³) in a dense suspension (suspension-ht45 as it is; stable: every seed ran)",
+            "largest stable κ_α Δt²/(ρ Δx³) in a dense suspension (suspension-ht45; stable: no seed blew up, folds excepted)",
         ),
     ] {
         rows.push((key, upper(&pts(cases, sweep, |c| Some(f(c)))), what.into()));
@@ -547,11 +572,11 @@ pub fn boundaries(cases: &[Case]) -> Vec<(&'static str, Option<Bound>, String)> 
 pub fn limits_toml(cases: &[Case], quick: bool) -> String {
     let mut s = format!(
         "# Measured stability limits (PHYSICS.md §8), compiled into `rheoscope check`.\n\
-         # Written by `rheoscope study stability{}` on {} ({} cases, {STEPS} steps each,\n\
+         # Written by `rheoscope study stability{}` on {} ({} cases, {STEPS} steps each but the suspension ones;\n\
          # base point: the single-cell preset r = 4, n = 4, 24x16x24, BGK tau = 1,\n\
          # moduli (kS, kB, ka, kA, kV) = (0.02, 8e-4, 1, 1, 1), wall speed held at {BASE_WALL_SPEED};\n\
          # the wall-layer spring with cells.wall_layer = true; `suspension_*`: the {SUSPENSION_PRESET}\n\
-         # preset as it is ({base}, its own run length), seeds {seeds}).\n\
+         # preset ({base}), seeds {seeds}).\n\
          # Membrane numbers: kS dt^2/(rho dx^3), ka dt^2/(rho dx^3), kB dt^2/(rho dx^3 edge^2), edge = 1.05 r/n\n\
          # (lattice units: kS, ka, kB/edge^2); the viscous kappa dt/(eta edge) does not describe the map.\n\
          # `<key>` is the last stable value before the first unstable one, `<key>_unstable`\n\
@@ -599,11 +624,11 @@ pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
             c.message.chars().take(90).collect::<String>()
         );
     }
-    let mut csv = String::from("case,sweep,tau,collision,wall_speed,kappa_s,kappa_alpha,kappa_b,kernel,mesh_frequency,edge,eta,ca,ks_inertial,ka_inertial,kb_over_edge2,ks_over_eta_edge,ka_over_eta_edge,outcome,step,message,wall_seconds,preset,seed,kappa_a,kappa_v,wall_spring\n");
+    let mut csv = String::from("case,sweep,tau,collision,wall_speed,kappa_s,kappa_alpha,kappa_b,kernel,mesh_frequency,edge,eta,ca,ks_inertial,ka_inertial,kb_over_edge2,ks_over_eta_edge,ka_over_eta_edge,outcome,step,message,wall_seconds,preset,seed,kappa_a,kappa_v,wall_spring,strain\n");
     for c in &all {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},phi{},{},{:.4},{:.6},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{},{},\"{}\",{:.2},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},phi{},{},{:.4},{:.6},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{},{},\"{}\",{:.2},{},{},{},{},{},{}",
             c.name,
             c.sweep,
             c.tau,
@@ -630,13 +655,14 @@ pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
             c.seed,
             c.kappa_a,
             c.kappa_v,
-            c.wall_spring.map(|k| k.to_string()).unwrap_or_default()
+            c.wall_spring.map(|k| k.to_string()).unwrap_or_default(),
+            c.strain.map(|k| k.to_string()).unwrap_or_default()
         );
     }
     let mut md = format!(
-        "# Stability map\n\n`rheoscope study stability{}`, {n} cases of {STEPS} steps, forced past the check. Base: the \
+        "# Stability map\n\n`rheoscope study stability{}`, {n} cases of {STEPS} steps (the suspension cases: see below), forced past the check. Base: the \
          `single-cell` preset (r = 4, n = 4, 24×16×24, BGK τ = 1, moduli (κ_S, κ_B, κ_α, κ_A, κ_V) = (0.02, 8e-4, 1, 1, 1), φ2); \
-         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. The `suspension-kappa_alpha` cases run the `{SUSPENSION_PRESET}` preset as it is ({}, its own run length) but for κ_α and the seed. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
+         the wall speed U = {BASE_WALL_SPEED} is held (not Ca) unless swept. The `suspension-kappa_alpha` cases run the `{SUSPENSION_PRESET}` preset ({}) but for κ_α and the seed; a case whose membrane folded over (`folded`) counts as neither stable nor unstable. η = (τ − ½)/3, ℓ = 1.05 r/n; membrane numbers κ_S Δt²/(ρΔx³), κ_α Δt²/(ρΔx³), κ_B Δt²/(ρΔx³ℓ²) (see the module doc), κ_S/(ηℓ) listed for comparison.\n\n\
          ## Boundaries\n\n| limit | value | first unstable | from |\n|---|---|---|---|\n",
         if quick { " --quick" } else { "" },
         Case::suspension_base()
@@ -746,29 +772,47 @@ mod tests {
         );
     }
 
-    /// A suspension value is stable only if every seed ran: 1.5 ran for seed 1 and not for
-    /// seed 2, so the boundary is 1.25 / 1.5 (the session-19 runs), and `check` reads it back.
+    /// A suspension value is stable only if no seed blew up, and a fold counts neither way (the
+    /// session-20 runs over 20 strain units: κ_α = 1 folded for seed 1 and ran for seeds 2 and 3;
+    /// 1.25 folded for seed 1, ran for seed 2 and blew up for seed 3), so the boundary is
+    /// 1 / 1.25 and `check` reads it back; had seed 3 folded too, 1.25 would be the bound.
     #[test]
-    fn suspension_bound_needs_every_seed() {
+    fn suspension_bound_ignores_folds_and_needs_every_seed() {
         let mut cases: Vec<Case> = cases(false)
             .into_iter()
             .filter(|c| c.sweep == "suspension-kappa_alpha")
             .collect();
         assert_eq!(cases.len(), 5 * SUSPENSION_SEEDS.len());
-        assert!(cases.iter().all(|c| c.preset == SUSPENSION_PRESET));
-        for c in cases.iter_mut() {
-            let bad = c.kappa_alpha >= 2.0 || (c.kappa_alpha == 1.5 && c.seed == 2);
-            c.outcome = if bad { "unstable" } else { "stable" }.into();
-        }
-        let rows = boundaries(&cases);
-        let b = rows
+        assert!(cases
             .iter()
-            .find(|r| r.0 == "suspension_kappa_alpha_max")
-            .and_then(|r| r.1)
-            .expect("a bound");
-        assert_eq!((b.value, b.first_unstable), (1.25, Some(1.5)));
+            .all(|c| c.preset == SUSPENSION_PRESET && c.strain == Some(SUSPENSION_STRAIN)));
+        let overrides = cases[0].overrides();
+        assert!(overrides
+            .iter()
+            .any(|o| o.key == "run.strain" && o.value.as_float() == Some(SUSPENSION_STRAIN)));
+        let outcome = |c: &Case, three: &'static str| match (c.kappa_alpha, c.seed) {
+            (k, 1) if k <= 1.25 => "folded",
+            (1.25, 3) => three,
+            (k, _) if k <= 1.25 => "stable",
+            _ => "unstable",
+        };
+        let bound = |cases: &[Case]| {
+            boundaries(cases)
+                .iter()
+                .find(|r| r.0 == "suspension_kappa_alpha_max")
+                .and_then(|r| r.1)
+                .map(|b| (b.value, b.first_unstable))
+        };
+        for c in cases.iter_mut() {
+            c.outcome = outcome(c, "unstable").into();
+        }
+        assert_eq!(bound(&cases), Some((1.0, Some(1.25))));
         let m = crate::check::Measured::parse(&limits_toml(&cases, false)).unwrap();
         let l = m.suspension_kappa_alpha.expect("read back");
-        assert_eq!((l.stable, l.unstable), (1.25, Some(1.5)));
+        assert_eq!((l.stable, l.unstable), (1.0, Some(1.25)));
+        for c in cases.iter_mut() {
+            c.outcome = outcome(c, "folded").into();
+        }
+        assert_eq!(bound(&cases), Some((1.25, Some(1.5))));
     }
 }
