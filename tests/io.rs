@@ -634,3 +634,102 @@ with h5py.File(d + "/run.h5", "r") as f:
     python_h5py(script, &[&full]);
     let _ = fs::remove_dir_all(&d);
 }
+
+/// A run stopped by a health check writes the last good state, and that snapshot is the one a
+/// run to that step writes, dataset by dataset and bit for bit: positions, the velocities and
+/// forces of that step (not of the broken one), the wall-layer anchors (which move with the
+/// walls: left at the failed step, they sat 110 spacings off), the fluid's populations and
+/// force field, and only the samples up to that step (a resumed run takes the later ones
+/// again). `single-cell` with wall layers at U = 0.2 blows up at step 1550 here; the state
+/// kept in memory is the one of step 1000.
+#[test]
+fn health_stop_snapshot_is_the_state_of_its_step() {
+    let d = scratch("health-stop");
+    let (bad, good) = (d.join("bad"), d.join("good"));
+    let base = [
+        "run",
+        "single-cell",
+        "--quiet",
+        "--force",
+        "--set",
+        "flow.wall_speed=0.2",
+        "--set",
+        "cells.wall_layer=true",
+        "--set",
+        "run.steps=3000",
+    ];
+    let out = rheoscope()
+        .args(base)
+        .args(["--out", path(&bad)])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(4), "a health-check stop:\n{stderr}");
+    let i = stderr
+        .find("last good state (step ")
+        .expect("names the good state")
+        + 22;
+    let step: u64 = stderr[i..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|s| s.parse().ok())
+        .expect("a step");
+    assert!(step >= 1000, "the good state is past the start:\n{stderr}");
+    let steps = step.to_string();
+    run_ok(
+        &base
+            .iter()
+            .copied()
+            .chain(["--steps", &steps, "--out", path(&good)])
+            .collect::<Vec<_>>(),
+    );
+    let name = format!("snapshot-{step:09}.h5");
+    let (a, b) = (
+        Reader::open(&bad.join(&name)).unwrap(),
+        Reader::open(&good.join(&name)).unwrap(),
+    );
+    for ds in [
+        "fluid/populations",
+        "fluid/force",
+        "cells/positions",
+        "cells/velocities",
+        "cells/forces",
+        "cells/energy",
+        "cells/anchors",
+        "observer/strain",
+        "observer/values",
+    ] {
+        let bits = |r: &Reader| -> Vec<u64> {
+            r.f64s(ds)
+                .unwrap()
+                .values
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert!(
+            bits(&a) == bits(&b),
+            "{ds} differs from a run to step {step}"
+        );
+    }
+    assert_eq!(
+        a.u64s("observer/step").unwrap().values,
+        b.u64s("observer/step").unwrap().values
+    );
+    assert_eq!(
+        a.attr_u64("fluid", "steps_done").unwrap(),
+        b.attr_u64("fluid", "steps_done").unwrap()
+    );
+    // The exports keep what led up to the failure.
+    let rows = |p: &Path| {
+        fs::read_to_string(p.join("timeseries.csv"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert!(
+        rows(&bad) > rows(&good),
+        "the failed run's samples after step {step} are kept"
+    );
+    let _ = fs::remove_dir_all(&d);
+}

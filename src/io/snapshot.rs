@@ -140,7 +140,15 @@ fn encode(world: &World, observer: &Observer) -> Group {
     let mut state = serde_json::to_value(observer).expect("an observer serialises");
     state["samples"] = Value::Array(Vec::new());
     let g = root.group("observer");
-    let ns = observer.samples.len();
+    // Samples up to the world's step only: after a health-check stop the world is back at the
+    // last good state while the observer keeps the samples that led to the failure (they go to
+    // the exports), and a run resumed from here must not take them twice.
+    let samples: Vec<_> = observer
+        .samples
+        .iter()
+        .filter(|s| s.step <= world.step)
+        .collect();
+    let ns = samples.len();
     let ncol = observer.columns().len();
     g.attr("state_json", Attr::Str(state.to_string()))
         .attr("n_samples", Attr::U64(ns as u64));
@@ -148,19 +156,11 @@ fn encode(world: &World, observer: &Observer) -> Group {
         g.attr("columns", Attr::Strs(observer.columns().to_vec()));
     }
     if ns > 0 {
-        g.u64s(
-            "step",
-            &[ns],
-            observer.samples.iter().map(|s| s.step).collect(),
-        );
-        g.f64s(
-            "strain",
-            &[ns],
-            observer.samples.iter().map(|s| s.strain).collect(),
-        );
+        g.u64s("step", &[ns], samples.iter().map(|s| s.step).collect());
+        g.f64s("strain", &[ns], samples.iter().map(|s| s.strain).collect());
         if ncol > 0 {
             let mut v = Vec::with_capacity(ns * ncol);
-            for s in &observer.samples {
+            for s in &samples {
                 v.extend_from_slice(&s.values);
             }
             g.f64s("values", &[ns, ncol], v);

@@ -546,20 +546,42 @@ pub fn run_loop_with(
 const KEEP_EVERY: u64 = 1000;
 
 /// A copy of everything that evolves, held in memory so that a run stopped by a health check
-/// can write the last good state instead of the broken one.
+/// can write the last good state instead of the broken one: every array a snapshot stores, so
+/// that the snapshot written after the stop is the one a run to that step would have written.
 struct GoodState {
-    populations: Option<Vec<f64>>,
-    vertices: Option<Vec<[f64; 3]>>,
+    /// Populations (canonical order), force field and step counter (layout parity).
+    fluid: Option<(Vec<f64>, Option<crate::fluid::ForceField>, u64)>,
+    cells: Option<CellState>,
     step: u64,
     strain: f64,
     observer: Observer,
 }
 
+/// The evolving arrays of the cells (positions, and what the last step left with them).
+struct CellState {
+    x: Vec<[f64; 3]>,
+    u: Vec<[f64; 3]>,
+    f: Vec<[f64; 3]>,
+    energy: Vec<f64>,
+    anchors: Vec<[f64; 3]>,
+    min_distance: f64,
+}
+
 impl GoodState {
     fn of(world: &World, observer: &Observer) -> GoodState {
         GoodState {
-            populations: world.fluid.as_ref().map(|f| f.populations()),
-            vertices: world.cells.as_ref().map(|c| c.x.clone()),
+            fluid: world
+                .fluid
+                .as_ref()
+                .map(|f| (f.populations(), f.force_field().cloned(), f.steps_done())),
+            cells: world.cells.as_ref().map(|c| CellState {
+                x: c.x.clone(),
+                u: c.u.clone(),
+                f: c.f.clone(),
+                energy: c.energy.clone(),
+                anchors: c.anchors.clone(),
+                min_distance: c.min_distance,
+            }),
             step: world.step,
             strain: world.strain,
             observer: observer.clone(),
@@ -567,12 +589,25 @@ impl GoodState {
     }
 
     fn restore(self, world: &mut World, observer: &mut Observer) {
-        if let (Some(f), Some(p)) = (world.fluid.as_mut(), self.populations) {
+        if let (Some(f), Some((p, force, steps))) = (world.fluid.as_mut(), self.fluid) {
+            // The parity picks the layout: set it before the populations.
+            f.set_steps_done(steps);
             f.set_populations(&p);
+            if let (Some(ff), Some(g)) = (f.force_field_mut(), force) {
+                *ff = g;
+            }
         }
-        if let (Some(c), Some(x)) = (world.cells.as_mut(), self.vertices) {
-            c.x = x;
+        if let (Some(c), Some(g)) = (world.cells.as_mut(), self.cells) {
+            c.x = g.x;
+            c.u = g.u;
+            c.f = g.f;
+            c.energy = g.energy;
+            c.anchors = g.anchors;
+            c.min_distance = g.min_distance;
         }
+        // The immersed-boundary work of the broken step (rows written, bins) goes too: a fresh
+        // coupler clears the force field at the next spread, as in a resumed run.
+        world.coupler = Default::default();
         world.step = self.step;
         world.strain = self.strain;
         // Keep the samples taken since (they are what led up to the failure), but the
