@@ -581,6 +581,22 @@ impl Check {
                 }
                 fits = fit_verdicts(plan, c, &g);
             }
+            // The copy of the state a health-check stop writes (runner's last good state, renewed
+            // every 1000 steps): populations in f64 canonical order, the force field, and per
+            // vertex position, velocity, force (and anchor).
+            let vertex_arrays = plan
+                .cells
+                .as_ref()
+                .map(|c| {
+                    let g = CellGeometry::of(c, b, plan.seed);
+                    (g.vertices() * 72 + g.wall_cells * g.vertices_per_cell * 24) as f64
+                        + (plan.nodes() * 24) as f64
+                })
+                .unwrap_or(0.0);
+            memory.push((
+                "last good state",
+                (19 * 8 * plan.nodes()) as f64 + vertex_arrays,
+            ));
             let m = Measured::get();
             let tighter_min = |c: f64, l: Option<Limit>| match l {
                 Some(Limit {

@@ -218,11 +218,19 @@ fn check_estimates_time_and_memory() {
     assert_eq!(parts("populations"), 19.0 * 8.0 * (30.0 * 30.0 * 32.0));
     assert_eq!(parts("force field"), 3.0 * 8.0 * 30.0 * 30.0 * 30.0);
     assert!(parts("cells") > 0.0 && parts("cell list") > 0.0);
+    // The health-check copy: populations (f64, no ghost planes), force field, vertex arrays.
+    assert!(parts("last good state") > (19.0 + 3.0) * 8.0 * 30.0 * 30.0 * 30.0);
     let total = v["check"]["memory_bytes"].as_f64().unwrap();
-    let sum: f64 = ["populations", "force field", "cells", "cell list"]
-        .iter()
-        .map(|k| parts(k))
-        .sum();
+    let sum: f64 = [
+        "populations",
+        "force field",
+        "cells",
+        "cell list",
+        "last good state",
+    ]
+    .iter()
+    .map(|k| parts(k))
+    .sum();
     assert!((total - sum).abs() < 1e-6 * total, "{total} vs {sum}");
 }
 
