@@ -418,7 +418,7 @@ fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict {
             ))
         } else if dense {
             Some(format!(
-                "cell_radius: at {:.0} % cells of r = {radius} may not last a long run: at 45 % r = 6 cells ran 20 strain units for three seeds of six at the paper's moduli, folded for two (at strain 4.4 and 10.6) and blew up for one (at 8.4); the health check stops such a run and keeps its last good snapshot; the paper's r = {PAPER_RADIUS} was not run that long here",
+                "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units: about half such runs fold or blow up first (measured at 45 %, r = 6, the paper's moduli: of six seeds two folded, at strain 4.4 and 10.6, and one blew up, at 8.4); a health check then stops the run and keeps its last good snapshot; the paper's r = {PAPER_RADIUS} was not run that long here",
                 100.0 * hematocrit
             ))
         } else {

@@ -55,10 +55,8 @@ fn check_preset(preset: &str, sets: &[&str]) -> (Option<i32>, String) {
         cmd.args(["--set", s]);
     }
     let out = cmd.output().expect("runs");
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let text = String::from_utf8_lossy(&out.stdout) + String::from_utf8_lossy(&out.stderr);
+    (out.status.code(), text.into_owned())
 }
 
 /// Runs `single-cell` with `sets` for `steps` steps and asserts the outcome (for a refusal,
@@ -201,6 +199,16 @@ fn area_modulus_2_is_refused_in_a_dense_suspension_only() {
     );
     let (c, e) = check_preset("suspension-ht45", &[]);
     assert_eq!(c, Some(0), "the preset itself (κ_α = 1) passes\n{e}");
+    assert!(
+        e.contains("may not last 20 strain units"),
+        "at 45 % with r = 6 check warns that long runs often stop:\n{e}"
+    );
+    let (c, e) = check_preset("suspension", &[]);
+    assert_eq!(c, Some(0), "{e}");
+    assert!(
+        !e.contains("may not last"),
+        "35 % is not warned (measured at 45 % only):\n{e}"
+    );
 }
 
 #[test]
