@@ -212,6 +212,7 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
         reference,
         anchors,
         wall_spring: c.wall_spring,
+        anchor_load: Default::default(),
         pairs: (n_cells > 1).then(|| PairList::new(size, range)),
         placement: None,
         min_distance: f64::INFINITY,

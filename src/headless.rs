@@ -316,6 +316,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
             Event::Rejected(w) => eprintln!("rejected: {w}"),
             Event::Snapshot(p) if !req.quiet => eprintln!("wrote {}", p.display()),
             Event::Error(e) => eprintln!("warning: {e}"),
+            Event::Warning(w) => eprintln!("warning: {w}"),
             Event::Finished(_) => break,
             _ => {}
         }

@@ -324,6 +324,51 @@ fn sheared_small_suspension() {
     );
 }
 
+/// With wall layers the shear reaches the suspension through the anchor springs as well as
+/// the walls: the `suspension` preset (r = 6, Ca = 0.1) at 25 % with wall layers in 30×30×40,
+/// 12 strain units, the last 8 averaged (≈ 17 s). Without the anchors' load in the wall stress,
+/// η/η0 read 0.07 here.
+/// - route (i) in the central region equals the wall stress within 2 %: both are the same
+///   momentum balance, apart by the change of the fluid's momentum over the window (measured
+///   0.4–0.6 % for seeds 1 and 2);
+/// - route (i) is flat over the central layers within 5 % (measured 0.2–0.7 %);
+/// - route (ii) agrees with the wall stress within 10 %: a cell counts in the central band
+///   wholly or not at all, and with ~14 cells there the 8-strain average of the stresslets
+///   scatters by several per cent (measured −1.1 % and +5.9 % for seeds 2 and 1);
+/// - η/η0 > 1 and no warning in the summary.
+#[test]
+fn wall_layer_stress_routes_agree() {
+    let s = run(
+        sets(&[
+            ("cells.wall_layer", "true"),
+            ("box.size", "[30, 30, 40]"),
+            ("cells.hematocrit", "0.25"),
+            ("run.strain", "12.0"),
+            ("run.warmup_strain", "4.0"),
+        ]),
+        "walls",
+    );
+    assert_eq!(s["stop_reason"], "completed", "{}", s["health"]);
+    assert!(s["wall_cells"].as_u64().unwrap() > 0);
+    let wall = s["wall_stress_mean"].as_f64().unwrap();
+    let r1 = s["stress_route1_central"].as_f64().unwrap();
+    let r2 = s["stress_route2_central"].as_f64().unwrap();
+    let flat = s["stress_flatness"].as_f64().unwrap();
+    let eta = s["eta_rel"].as_f64().unwrap();
+    eprintln!("wall {wall} route1 {r1} route2 {r2} flatness {flat} eta_rel {eta}");
+    assert!(
+        (r1 - wall).abs() < 0.02 * wall,
+        "route (i) {r1} vs wall {wall}"
+    );
+    assert!(flat < 0.05, "route (i) not flat: {flat}");
+    assert!(
+        (r2 - wall).abs() < 0.10 * wall,
+        "route (ii) {r2} vs wall {wall}"
+    );
+    assert!(eta > 1.0, "η/η0 = {eta}");
+    assert_eq!(s["warnings"], serde_json::json!([]));
+}
+
 /// The same sheared suspension, 150 steps with 1 and with 2 threads, ends bit for bit in the
 /// same state (membrane and contact forces are computed in a fixed order; spreading is serial).
 #[test]

@@ -65,6 +65,23 @@ impl Kernel {
         }
     }
 
+    /// Visits the z layers a force at height `z` spreads into, with the weights the spreading
+    /// gives them (those of [`Stencil::new`]: cut at the walls and renormalised). The x and y
+    /// weights sum to one, so this is how a vertex force is shared among the lattice layers.
+    pub fn for_each_layer(&self, z: f64, nz: usize, mut f: impl FnMut(usize, f64)) {
+        let (k0, top) = (self.first(z), nz as i64 - 1);
+        let n = self.support() as i64;
+        let sum: f64 = (k0..k0 + n)
+            .filter(|k| (0..=top).contains(k))
+            .map(|k| self.phi(z - (k as f64 + 0.5)))
+            .sum();
+        if sum > 0.0 {
+            for k in (k0..k0 + n).filter(|k| (0..=top).contains(k)) {
+                f(k as usize, self.phi(z - (k as f64 + 0.5)) / sum);
+            }
+        }
+    }
+
     /// First node index (in node coordinates, before wrapping) of the support around `x`
     /// (a position in lattice units; node i at i + ½).
     #[inline(always)]
@@ -624,6 +641,28 @@ mod tests {
             Kernel::Phi2 => Stencil::<2>::new(pos, size).for_each(size, f),
             Kernel::Phi3 => Stencil::<3>::new(pos, size).for_each(size, f),
             Kernel::Phi4 => Stencil::<4>::new(pos, size).for_each(size, f),
+        }
+    }
+
+    /// The layer weights are the stencil's weights summed over each z layer, walls included
+    /// (round-off: the stencil multiplies x, y and z weights that each sum to one).
+    #[test]
+    fn layer_weights_are_the_stencils() {
+        let size = [8, 8, 12];
+        for k in KERNELS {
+            for t in 0..60 {
+                let z = 0.05 + t as f64 * 0.2;
+                let mut stencil = [0.0; 12];
+                for_each_node(k, [3.3, 4.7, z], size, |i, w| stencil[i / 64] += w);
+                let mut layers = [0.0; 12];
+                k.for_each_layer(z, 12, |l, w| layers[l] += w);
+                for (a, b) in stencil.iter().zip(&layers) {
+                    assert!(
+                        (a - b).abs() < 1e-14,
+                        "{k:?} z={z}: {stencil:?} vs {layers:?}"
+                    );
+                }
+            }
         }
     }
 

@@ -550,6 +550,7 @@ impl CellObserver {
                 ("stress_route2_central", p.sigma_route2_central),
                 ("stress_route1_central", p.sigma_route1_central),
                 ("stress_route1_spread", p.route1_spread),
+                ("stress_flatness", p.stress_flatness),
                 ("wall_stress_mean", p.wall_stress),
             ] {
                 put(m, k, Some(v));

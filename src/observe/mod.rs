@@ -91,7 +91,7 @@ impl Observer {
     pub fn sample(&mut self, world: &World) -> &Sample {
         let mut values = Vec::with_capacity(self.columns.len());
         if let Some(f) = world.fluid.as_ref() {
-            values.push(f.wall_stress());
+            values.push(world.wall_stress());
             if self.couette {
                 values.push(couette_error(&f.ux_profile(), f.wall_speed()));
             }
@@ -127,6 +127,30 @@ impl Observer {
         }
     }
 
+    /// What is physically impossible or inconsistent in the averages so far (see
+    /// [`profiles::Profiles::warnings`]); empty without cells or before the first average.
+    pub fn warnings(&self, world: &World) -> Vec<(&'static str, String)> {
+        let (Some(co), Some(c), Some(b)) = (
+            self.cells.as_ref(),
+            world.cells.as_ref(),
+            world.plan.box_size,
+        ) else {
+            return Vec::new();
+        };
+        co.profiles(world)
+            .map_or_else(Vec::new, |p| p.warnings(c.hematocrit(b)))
+    }
+
+    /// Strain covered by the averages so far (0 before the warm-up ends).
+    pub fn averaged_strain(&self, world: &World) -> f64 {
+        self.cells
+            .as_ref()
+            .and_then(|co| co.profiles(world))
+            .map_or(0.0, |p| {
+                p.samples as f64 * world.plan.run.sample_every.max(1) as f64 * world.shear_rate()
+            })
+    }
+
     /// Final figures of the scene (the runner adds run-level keys).
     pub fn summary(&self, world: &World) -> Map<String, Value> {
         let mut m = Map::new();
@@ -135,7 +159,7 @@ impl Observer {
             m.insert("tau".into(), json!(f.params().tau));
             m.insert("wall_speed".into(), json!(f.wall_speed()));
             m.insert("shear_rate".into(), json!(plan.shear_rate()));
-            m.insert("wall_stress".into(), json!(f.wall_stress()));
+            m.insert("wall_stress".into(), json!(world.wall_stress()));
             if self.couette {
                 m.insert(
                     "couette_error".into(),
@@ -153,6 +177,8 @@ impl Observer {
         if let Some(co) = self.cells.as_ref() {
             co.summary(world, &mut m);
         }
+        let warnings: Vec<String> = self.warnings(world).into_iter().map(|w| w.1).collect();
+        m.insert("warnings".into(), json!(warnings));
         m
     }
 }

@@ -1,4 +1,4 @@
-//! Layer profiles in z and the rheology of a sheared suspension (PHYSICS.md §6).
+//! Layer profiles in z and the rheology of a sheared suspension.
 //!
 //! Per lattice layer k (node centres z = k + ½), averaged over the samples after the warm-up:
 //! - Ht(z): cell volume per layer over the layer volume, all cells (wall layers included). The
@@ -8,16 +8,19 @@
 //!   the enclosed volume.
 //! - u_x(z) and the fluid stress σ^f_xz(z) (layer means of the nodes).
 //! - Route (i), momentum balance: σ_xz(z) = σ^f_xz(z) − F^IB_x(above z)/(L_x L_y), with the
-//!   force of layer k itself counted half. In steady state it is constant and equals the wall
-//!   stress by construction (a conservation check).
+//!   force of layer k itself counted half. F^IB is the force of the suspension's cells on the
+//!   fluid; the wall-layer anchors are external forces, like the walls, so their load is left
+//!   out of it and counted in the wall stress instead ([`crate::scene::World::wall_stress`]).
+//!   Between the wall layers route (i) is then constant in steady state and equals the wall
+//!   stress (a conservation check).
 //! - Route (ii), Batchelor: in bands of `band` layers, the band's mean fluid stress plus the
 //!   stresslet of the cells whose vertex centroid lies in the band,
 //!   −(1/V_band) Σ_cells Σ_v (x_v − x_c)_z F_v,x, with F_v the force the membrane puts on the
 //!   fluid; the same over the central region L_z/4 < z < 3L_z/4 as one band.
 //!
 //! Rheology: γ̇_c from a least-squares line through the mean u_x(z) of the central layers (with
-//! R²), η/η0 = σ_wall/(η0 γ̇_c), Ca = η0 γ̇ r/κ_S with the nominal γ̇ = 2U/L_z, and
-//! Ca* = σ_wall r/κ_S, σ_wall the mean wall stress (`Fluid::wall_stress`) after the warm-up.
+//! R²); σ_c the mean of route (i) over the central layers (the total shear stress there);
+//! η/η0 = σ_c/(η0 γ̇_c), Ca = η0 γ̇ r/κ_S with the nominal γ̇ = 2U/L_z, and Ca* = σ_c r/κ_S.
 
 use crate::scene::{Cells, World};
 
@@ -44,20 +47,60 @@ pub struct Profiles {
     pub shear_rate_central: f64,
     /// R² of that fit.
     pub shear_fit_r2: f64,
-    /// Mean wall stress σ_wall.
+    /// Mean wall stress σ_wall (fluid and wall-layer anchors).
     pub wall_stress: f64,
     /// Route (ii) over the central region as one band.
     pub sigma_route2_central: f64,
-    /// Mean of route (i) over the central region.
+    /// σ_c: the mean of route (i) over the central region.
     pub sigma_route1_central: f64,
     /// Largest |route (i) − its mean| over the fluid layers, relative to σ_wall.
     pub route1_spread: f64,
-    /// η/η0 = σ_wall/(η0 γ̇_c).
+    /// Largest |route (i) − σ_c| over the central layers, relative to σ_c.
+    pub stress_flatness: f64,
+    /// η/η0 = σ_c/(η0 γ̇_c).
     pub eta_rel: f64,
     /// Bare Ca = η0 γ̇ r/κ_S (nominal γ̇).
     pub ca: f64,
-    /// Effective Ca* = σ_wall r/κ_S.
+    /// Effective Ca* = σ_c r/κ_S.
     pub ca_eff: f64,
+}
+
+/// Haematocrit from which a scene counts as a suspension whose η/η0 must exceed one.
+pub const SUSPENSION_HT: f64 = 0.10;
+
+/// Largest relative difference of the wall stress and route (ii) that passes without a warning:
+/// they agree within a few per cent in steady state; 20 % is past any averaging noise.
+pub const STRESS_ROUTES_TOLERANCE: f64 = 0.20;
+
+impl Profiles {
+    /// What is physically impossible or inconsistent in these averages, as (kind, message for
+    /// a user); empty when all is well. `hematocrit` is the free cells' volume fraction.
+    pub fn warnings(&self, hematocrit: f64) -> Vec<(&'static str, String)> {
+        let mut w = Vec::new();
+        if hematocrit >= SUSPENSION_HT && self.eta_rel.is_finite() && self.eta_rel < 1.0 {
+            w.push((
+                "eta_rel",
+                format!(
+                "eta_rel {:.3} < 1: a suspension cannot be thinner than its solvent; the stress \
+                 or the central shear rate is wrong (compare stress_route2_central)",
+                self.eta_rel
+            ),
+            ));
+        }
+        let (wall, r2) = (self.wall_stress, self.sigma_route2_central);
+        let diff = (r2 - wall).abs() / wall.abs().max(1e-300);
+        if wall != 0.0 && diff > STRESS_ROUTES_TOLERANCE {
+            w.push((
+                "stress_routes",
+                format!(
+                    "the wall stress {wall:.3e} and route (ii) {r2:.3e} differ by {:.0} %: the \
+                 stress is not balanced (too short an average, or a run not yet steady)",
+                    100.0 * diff
+                ),
+            ));
+        }
+        w
+    }
 }
 
 /// Accumulates the layer profiles after the warm-up.
@@ -181,7 +224,7 @@ impl ProfileObserver {
             .collect();
         let ux = fluid.ux_profile();
         let sf = fluid.stress_xz_profile();
-        // IB x-force per layer.
+        // IB x-force per layer, less the anchors' load (an external force).
         let mut fl = vec![0.0; nz];
         if let Some(ff) = fluid.force_field() {
             for (k, slot) in fl.iter_mut().enumerate() {
@@ -191,7 +234,7 @@ impl ProfileObserver {
                         s += ff.fx[fluid.index(i, j, k)];
                     }
                 }
-                *slot = s;
+                *slot = s - cells.anchor_load.layers.get(k).copied().unwrap_or(0.0);
             }
         }
         let mut s1 = vec![0.0; nz];
@@ -255,7 +298,7 @@ impl ProfileObserver {
             }
         }
         self.s2c += s2c;
-        self.wall += world.fluid.as_ref().map_or(0.0, |f| f.wall_stress());
+        self.wall += world.wall_stress();
         self.n += 1;
     }
 
@@ -292,6 +335,9 @@ impl ProfileObserver {
         let s1_mean = s1.iter().sum::<f64>() / nz as f64;
         let spread =
             s1.iter().map(|s| (s - s1_mean).abs()).fold(0.0, f64::max) / wall.abs().max(1e-300);
+        let sigma_c = s1c.iter().sum::<f64>() / s1c.len().max(1) as f64;
+        let flatness =
+            s1c.iter().map(|s| (s - sigma_c).abs()).fold(0.0, f64::max) / sigma_c.abs().max(1e-300);
         let plan = &world.plan;
         let (r, ks) = plan
             .cells
@@ -311,11 +357,12 @@ impl ProfileObserver {
             shear_fit_r2: r2,
             wall_stress: wall,
             sigma_route2_central: self.s2c / n,
-            sigma_route1_central: s1c.iter().sum::<f64>() / s1c.len().max(1) as f64,
+            sigma_route1_central: sigma_c,
             route1_spread: spread,
-            eta_rel: wall / (eta0 * slope),
+            stress_flatness: flatness,
+            eta_rel: sigma_c / (eta0 * slope),
             ca: crate::units::capillary(eta0, plan.shear_rate(), r, ks),
-            ca_eff: wall * r / ks,
+            ca_eff: sigma_c * r / ks,
             z,
             ux,
         })
@@ -325,6 +372,30 @@ impl ProfileObserver {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// η/η0 < 1 is flagged for a suspension (not for a dilute scene), and so are stress routes
+    /// more than 20 % apart; consistent figures give no warning.
+    #[test]
+    fn impossible_results_are_flagged() {
+        let ok = Profiles {
+            eta_rel: 3.0,
+            wall_stress: 1e-3,
+            sigma_route2_central: 1.1e-3,
+            ..Default::default()
+        };
+        assert!(ok.warnings(0.45).is_empty());
+        let thin = Profiles {
+            eta_rel: 0.07,
+            ..ok.clone()
+        };
+        assert_eq!(thin.warnings(0.45)[0].0, "eta_rel");
+        assert!(thin.warnings(0.05).is_empty());
+        let apart = Profiles {
+            sigma_route2_central: 1.3e-3,
+            ..ok
+        };
+        assert_eq!(apart.warnings(0.45)[0].0, "stress_routes");
+    }
 
     /// A straight line is fitted exactly with R² = 1 (round-off).
     #[test]

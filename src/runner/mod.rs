@@ -94,7 +94,7 @@ impl ParamsView {
         let p = &world.plan;
         let g = p.shear_rate();
         let cells = p.cells.as_ref();
-        let ws = world.fluid.as_ref().map(|f| f.wall_stress()).unwrap_or(0.0);
+        let ws = world.wall_stress();
         ParamsView {
             shear_rate: g,
             ca: cells.map(|c| crate::units::capillary(p.eta(), g, c.radius, c.kappa_s)),
@@ -196,6 +196,8 @@ pub enum Event {
     Exported(Vec<PathBuf>),
     /// Something failed that does not stop the run (e.g. a snapshot could not be written).
     Error(String),
+    /// The results so far are physically impossible or inconsistent (sent once per kind).
+    Warning(String),
     /// What to draw now.
     Frame(Box<Frame>),
     /// The world was rebuilt from the preset; samples start again.
@@ -350,6 +352,7 @@ pub fn run_loop_with(
     let mut health_issue: Option<String> = None;
     let mut last_good = Some(GoodState::of(&world, &observer));
     let mut next_keep = world.step + KEEP_EVERY;
+    let mut warned: Vec<&'static str> = Vec::new();
     let reason = loop {
         // Commands at the step boundary; block while paused.
         loop {
@@ -503,6 +506,9 @@ pub fn run_loop_with(
         }
         if let Some(s) = observer.after_step(&world) {
             let _ = events.send(Event::Sample(s.clone()));
+            if observer.averaged_strain(&world) >= WARN_AFTER_STRAIN {
+                warn_new(&observer, &world, &mut warned, &events);
+            }
         } else if world.step == opts.total_steps {
             // The closing sample off the sampling grid is taken on a copy: the running
             // averages stay those of the regular samples, so a run resumed from the snapshot
@@ -531,6 +537,7 @@ pub fn run_loop_with(
             time_since = Duration::ZERO;
         }
     };
+    warn_new(&observer, &world, &mut warned, &events);
     let _ = events.send(Event::Finished(reason));
     Outcome {
         steps_run: world.step - start_step,
@@ -539,6 +546,25 @@ pub fn run_loop_with(
         reason,
         wall_seconds: stepping.as_secs_f64(),
         health: health_issue,
+    }
+}
+
+/// Strain of averaging after which the live run reports impossible results: shorter averages
+/// of a suspension's stress routes fluctuate by more than their tolerance.
+const WARN_AFTER_STRAIN: f64 = 5.0;
+
+/// Sends the observer's warnings of kinds not sent yet.
+fn warn_new(
+    observer: &Observer,
+    world: &World,
+    warned: &mut Vec<&'static str>,
+    events: &Sender<Event>,
+) {
+    for (kind, text) in observer.warnings(world) {
+        if !warned.contains(&kind) {
+            warned.push(kind);
+            let _ = events.send(Event::Warning(text));
+        }
     }
 }
 

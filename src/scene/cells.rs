@@ -36,6 +36,8 @@ pub struct Cells {
     pub anchors: Vec<[f64; 3]>,
     /// Spring constant tying wall-layer vertices to their anchors (force per length).
     pub wall_spring: f64,
+    /// What the anchors put on the fluid in the last step.
+    pub anchor_load: AnchorLoad,
     /// The neighbour search of the cell–cell repulsion; None for a single cell (none needed).
     pub pairs: Option<PairList>,
     /// What the packer reached (None for a single cell).
@@ -43,6 +45,17 @@ pub struct Cells {
     /// Smallest distance between vertices of different cells seen in the last contact pass
     /// (within the contact range; infinite when no pair is that close or there is one cell).
     pub min_distance: f64,
+}
+
+/// The x-force the wall-layer anchors put on the fluid in a step, through the cells they hold.
+/// Anchors are external forces, like the walls: their load belongs to the wall stress, not to
+/// the immersed-boundary force inside the suspension.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AnchorLoad {
+    /// Total x-force of the anchors of the bottom and of the top wall.
+    pub fx: [f64; 2],
+    /// Its share per lattice layer (the spreading's z weights); empty without wall layers.
+    pub layers: Vec<f64>,
 }
 
 /// The membrane parameters of a plan's `[cells]` table.
@@ -99,6 +112,7 @@ impl Cells {
             reference,
             anchors: vec![[0.0; 3]; wall_cells * nv],
             wall_spring: c.wall_spring,
+            anchor_load: AnchorLoad::default(),
             pairs: (n_cells > 1).then(|| PairList::new(size, contact_range)),
             placement: None,
             min_distance: f64::INFINITY,
@@ -166,6 +180,23 @@ impl Cells {
     /// Free-cell volume (at rest) over the box volume.
     pub fn hematocrit(&self, size: [usize; 3]) -> f64 {
         self.rest_volume * self.free_cells() as f64 / (size[0] * size[1] * size[2]) as f64
+    }
+
+    /// Measures [`Cells::anchor_load`] from the current positions (call where the anchor
+    /// forces are added: spreading then carries exactly this load into the fluid).
+    pub fn measure_anchor_load(&mut self, kernel: crate::coupling::Kernel, size: [usize; 3]) {
+        let nz = size[2];
+        let start = (self.n_cells - self.wall_cells) * self.nv();
+        let load = &mut self.anchor_load;
+        load.fx = [0.0; 2];
+        load.layers.clear();
+        load.layers.resize(nz, 0.0);
+        let half = nz as f64 / 2.0;
+        for (x, a) in self.x[start..].iter().zip(&self.anchors) {
+            let fx = -self.wall_spring * (x[0] - a[0]);
+            load.fx[usize::from(a[2] >= half)] += fx;
+            kernel.for_each_layer(x[2], nz, |k, w| load.layers[k] += fx * w);
+        }
     }
 
     /// Vertices per cell.

@@ -121,6 +121,21 @@ impl World {
         }
     }
 
+    /// The shear stress the walls transmit, averaged over the two walls: the fluid's momentum
+    /// exchange with them plus the load of the wall-layer anchors, which move with them (the
+    /// top pulls +x, the bottom −x). Zero without a fluid.
+    pub fn wall_stress(&self) -> f64 {
+        let Some(f) = self.fluid.as_ref() else {
+            return 0.0;
+        };
+        let [nx, ny, _] = f.size();
+        let anchors = self.cells.as_ref().map_or(0.0, |c| {
+            let [bottom, top] = c.anchor_load.fx;
+            (top - bottom) / (2.0 * (nx * ny) as f64)
+        });
+        f.wall_stress() + anchors
+    }
+
     /// Nominal shear rate now.
     pub fn shear_rate(&self) -> f64 {
         self.plan.shear_rate()
@@ -148,6 +163,7 @@ impl World {
             if c.wall_cells > 0 {
                 let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();
                 contact::anchor_forces(c.wall_spring, &c.x[start..], &c.anchors, &mut c.f[start..]);
+                c.measure_anchor_load(self.kernel, size);
             }
             lap.add(self.timers.as_mut().map(|t| &mut t.contact));
             // (2) spread them to the lattice

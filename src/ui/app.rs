@@ -552,6 +552,7 @@ impl App {
                 );
             }
             Event::Error(e) => self.say(Level::Error, format!("error: {e}")),
+            Event::Warning(w) => self.say(Level::Warn, format!("warning: {w}")),
             Event::Health(h) => self.say(
                 Level::Error,
                 format!("stopped: {h}; the last good state is kept"),
