@@ -198,6 +198,7 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
     }
     let anchors = x[centres.len() * nv..].to_vec();
     let nvt = x.len();
+    let rings = crate::contact::surface::Rings::new(&reference.positions, &reference.triangles);
     Some(Cells {
         model: CellModel::new(&reference, membrane_params(c)),
         n_cells,
@@ -213,6 +214,7 @@ pub fn lattice_cells(c: &CellsPlan, size: [usize; 3], seed: u64, range: f64) -> 
         anchors,
         wall_spring: c.wall_spring,
         anchor_load: Default::default(),
+        rings,
         pairs: (n_cells > 1).then(|| PairList::new(size, range)),
         placement: None,
         min_distance: f64::INFINITY,

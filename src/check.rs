@@ -881,7 +881,7 @@ pub struct Estimate {
 impl Estimate {
     /// Times the calibration for a plan with a fluid (None: a stretching scene).
     pub fn calibrate(plan: &Plan) -> Option<Estimate> {
-        use crate::contact::{self, ContactParams, PairList};
+        use crate::contact::{self, PairList};
         use crate::coupling::{self, Kernel};
         use crate::fluid::{Fluid, InitialFlow};
         let b = plan.box_size?;
@@ -895,10 +895,7 @@ impl Estimate {
             plan.cells.is_some(),
             InitialFlow::Couette,
         );
-        let wall = ContactParams {
-            kappa_rep: plan.kappa_rep,
-            range: plan.contact_range,
-        };
+        let wall = plan.contact();
         let kernel = Kernel::from_points(plan.kernel);
         let lz = cal[2] as f64;
         // The cells' part: k copies of the preset's cell side by side along x in the fluid box

@@ -138,6 +138,7 @@ fn cell_list_contact_equals_brute_force() {
     let p = ContactParams {
         kappa_rep: 1e-3,
         range: 1.0,
+        surface: false,
     };
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -189,6 +190,112 @@ fn cell_list_contact_equals_brute_force() {
     }
 }
 
+/// The distance from `q` to the nearest triangle of the cell whose vertices are `cell` (all
+/// triangles searched; minimum image in x and y of a 16³ box, each triangle imaged whole).
+fn surface_distance(q: [f64; 3], cell: &[[f64; 3]], triangles: &[[u32; 3]]) -> f64 {
+    let img = |d: f64| d - 16.0 * (d / 16.0).round();
+    let rel = |p: [f64; 3], o: [f64; 3]| [img(p[0] - o[0]), img(p[1] - o[1]), p[2] - o[2]];
+    triangles
+        .iter()
+        .map(|t| {
+            let a = rel(cell[t[0] as usize], q);
+            let [b, c] = [t[1], t[2]].map(|i| {
+                let e = rel(cell[i as usize], cell[t[0] as usize]);
+                [a[0] + e[0], a[1] + e[1], a[2] + e[2]]
+            });
+            let w = contact::surface::closest_weights(a, b, c);
+            let p = [0, 1, 2].map(|d| w[0] * a[d] + w[1] * b[d] + w[2] * c[d]);
+            (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Vertex–surface contact is the gradient of E = Σ_v Σ_B φ(dist(x_v, surface of B)), each
+/// distance found by brute force over all of B's triangles: central differences (step 1e-6)
+/// of the terms that involve vertex u match its force within 1e-6 of the largest force, for
+/// 40 vertices in contact (measured ≤ 5e-10: truncation and round-off; a facet missed by the
+/// search shows as 1e-4). So the pair list's search finds each cell's closest facet, and
+/// the reactions reach the right corners. The net force vanishes to round-off, and 1 and 2
+/// threads give the same bits.
+#[test]
+fn surface_contact_is_the_gradient_of_its_energy() {
+    let w = world(&small(&[
+        ("cells.hematocrit", "0.5"),
+        ("contact.surface", "true"),
+    ]))
+    .unwrap();
+    let cells = w.cells.as_ref().unwrap();
+    let (x, nv) = (cells.x.clone(), cells.nv());
+    let reference = &cells.reference;
+    let tris = &reference.triangles;
+    let rings = contact::surface::Rings::new(&reference.positions, tris);
+    let size = [16, 16, 16];
+    let p = ContactParams {
+        kappa_rep: 1e-3,
+        range: 1.0,
+        surface: true,
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut f = vec![[0.0; 3]; x.len()];
+            let d =
+                contact::PairList::new(size, p.range).surface_forces(&p, &rings, &x, 0.0, &mut f);
+            (f, d)
+        })
+    };
+    let (f, d1) = run(1);
+    assert!((f.clone(), d1) == run(2), "thread count changed the forces");
+    let n_cells = x.len() / nv;
+    // The energy terms that involve vertex u.
+    let local = |x: &[[f64; 3]], u: usize| {
+        let cu = u / nv;
+        let mut e = 0.0;
+        for b in (0..n_cells).filter(|&b| b != cu) {
+            e += p.energy(surface_distance(x[u], &x[b * nv..(b + 1) * nv], tris));
+        }
+        for (_, q) in x.iter().enumerate().filter(|(v, _)| v / nv != cu) {
+            e += p.energy(surface_distance(*q, &x[cu * nv..(cu + 1) * nv], tris));
+        }
+        e
+    };
+    let fmax = f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    let touched: Vec<usize> = (0..x.len()).filter(|&v| f[v] != [0.0; 3]).collect();
+    assert!(
+        touched.len() > 50,
+        "only {} vertices in contact",
+        touched.len()
+    );
+    for &u in touched.iter().step_by(touched.len() / 40) {
+        for d in 0..3 {
+            let h = 1e-6;
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[u][d] += h;
+            xm[u][d] -= h;
+            let fd = -(local(&xp, u) - local(&xm, u)) / (2.0 * h);
+            assert!(
+                (fd - f[u][d]).abs() <= 1e-6 * fmax,
+                "vertex {u} axis {d}: force {} vs −dE/dx {fd}",
+                f[u][d]
+            );
+        }
+    }
+    let (mut tot, mut abs) = ([0.0; 3], 0.0);
+    for v in &f {
+        for d in 0..3 {
+            tot[d] += v[d];
+            abs += v[d].abs();
+        }
+    }
+    assert!(
+        tot.iter().all(|t| t.abs() <= 1e-12 * abs),
+        "net force {tot:?}"
+    );
+}
+
 /// The Verlet pair list never misses a pair: over 80 steps of shear (strain 0.004 per step,
 /// the reference motion) plus a drift of every cell (up to 0.01 per step and direction, so that
 /// cells close in on each other by more than the skin) and jitter of every vertex (±0.002),
@@ -203,6 +310,7 @@ fn pair_list_never_misses_a_pair() {
     let p = ContactParams {
         kappa_rep: 1e-3,
         range: 1.0,
+        surface: false,
     };
     let (gamma, drift, jitter) = (0.004, 0.01, 0.002);
     let mut rng = rheoscope::membrane::mesh::SplitMix64(11);
@@ -427,10 +535,7 @@ fn packing_does_not_crease_cells() {
     .unwrap();
     let c = plan.cells.as_ref().unwrap();
     let size = plan.box_size.unwrap();
-    let contact = ContactParams {
-        kappa_rep: plan.kappa_rep,
-        range: plan.contact_range,
-    };
+    let contact = plan.contact();
     let packed = pack(c, size, plan.seed, &contact, PackParams::default()).unwrap();
     let worst = worst_facet_angle(&packed);
     assert!(worst < 90.0, "packed cells creased: {worst:.1}°");

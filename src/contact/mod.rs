@@ -6,6 +6,8 @@
 //! E(d) = κ_rep (1/d + d/d_c² − 2/d_c), which vanishes with its slope at d_c.
 //! Vertex–wall repulsion is a test on z and needs no neighbour search.
 
+pub mod surface;
+
 /// Repulsion parameters.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactParams {
@@ -13,6 +15,9 @@ pub struct ContactParams {
     pub kappa_rep: f64,
     /// Range d_c in lattice spacings. Default 1.
     pub range: f64,
+    /// Between cells, measure the distance from a vertex to the other cell's surface instead
+    /// of to its vertices ([`surface`]). Default false.
+    pub surface: bool,
 }
 
 impl Default for ContactParams {
@@ -20,6 +25,7 @@ impl Default for ContactParams {
         ContactParams {
             kappa_rep: 1e-3,
             range: 1.0,
+            surface: false,
         }
     }
 }
@@ -664,6 +670,41 @@ impl PairList {
         self.rebuilds += 1;
     }
 
+    /// Brings the list up to date for positions `x` after an imposed shear `strain_step`.
+    fn update(&mut self, range: f64, nv: usize, x: &[[f64; 3]], strain_step: f64) {
+        self.strain += strain_step;
+        if self.stale(range, x) {
+            self.rebuild(range, nv, x);
+        }
+    }
+
+    /// Adds the vertex–surface repulsion between different cells to `f` (see [`surface`]),
+    /// `strain_step` as in [`PairList::forces`]. Returns the smallest vertex–surface distance
+    /// within the range (`f64::INFINITY` if none).
+    pub fn surface_forces(
+        &mut self,
+        p: &ContactParams,
+        rings: &surface::Rings,
+        x: &[[f64; 3]],
+        strain_step: f64,
+        f: &mut [[f64; 3]],
+    ) -> f64 {
+        if p.kappa_rep == 0.0 && p.range <= 0.0 {
+            return f64::INFINITY;
+        }
+        self.update(p.range + rings.reach, rings.nv(), x, strain_step);
+        surface::forces(
+            p,
+            rings,
+            self.size,
+            x,
+            &self.verts,
+            &self.starts,
+            &self.partners,
+            f,
+        )
+    }
+
     /// Adds the repulsion between vertices of different cells to `f` (as [`cell_forces`], whose
     /// forces these equal to round-off), `strain_step` being the imposed shear strain since the
     /// last call (the reference motion of the rebuild test). Returns the smallest distance
@@ -680,10 +721,7 @@ impl PairList {
         if p.kappa_rep == 0.0 && p.range <= 0.0 {
             return f64::INFINITY;
         }
-        self.strain += strain_step;
-        if self.stale(p.range, x) {
-            self.rebuild(p.range, nv, x);
-        }
+        self.update(p.range, nv, x, strain_step);
         let (lx, ly) = (self.size[0] as f64, self.size[1] as f64);
         let r2c = p.range * p.range;
         let (verts, starts, partners) = (&self.verts[..], &self.starts[..], &self.partners[..]);
@@ -797,6 +835,7 @@ mod tests {
         let p = ContactParams {
             kappa_rep: 2e-3,
             range: 1.0,
+            surface: false,
         };
         for d in [0.2, 0.5, 0.9] {
             let h = 1e-6 * d;

@@ -507,6 +507,13 @@ impl CellObserver {
             }
         }
         put(m, "min_vertex_distance", self.min_vertex_distance);
+        if let (Some(c), Some(b)) = (world.cells.as_ref(), world.plan.box_size) {
+            if c.n_cells > 1 {
+                let inside =
+                    crate::scene::overlap::intruders(&c.x, c.nv(), &c.reference.triangles, b);
+                m.insert("vertices_inside".into(), json!(inside.len()));
+            }
+        }
         let nt: f64 = self.theta_hist.iter().sum();
         if nt > 0.0 {
             let p_theta: Vec<f64> = self

@@ -43,6 +43,14 @@ pub const BUILTIN: &[(&str, &str)] = &[
     builtin!("paper-ht55-r"),
     builtin!("paper-ht65-s"),
     builtin!("paper-ht65-r"),
+    builtin!("medium-ht35-s"),
+    builtin!("medium-ht35-r"),
+    builtin!("medium-ht45-s"),
+    builtin!("medium-ht45-r"),
+    builtin!("medium-ht55-s"),
+    builtin!("medium-ht55-r"),
+    builtin!("medium-ht65-s"),
+    builtin!("medium-ht65-r"),
 ];
 
 /// One problem in a preset.
@@ -425,6 +433,9 @@ pub struct Plan {
     pub kappa_rep: f64,
     /// Contact range d_c. Default 1.
     pub contact_range: f64,
+    /// Cell–cell contact from vertex to surface instead of vertex to vertex. Default false.
+    #[serde(default)]
+    pub contact_surface: bool,
     /// Immersed-boundary kernel: 2, 3 or 4 (φ2, φ3, φ4). Default 2.
     pub kernel: u8,
     /// Stretching scene (no fluid).
@@ -523,6 +534,15 @@ impl Plan {
     /// Number of lattice nodes (0 for a stretching scene).
     pub fn nodes(&self) -> usize {
         self.box_size.map(|b| b[0] * b[1] * b[2]).unwrap_or(0)
+    }
+
+    /// The contact repulsion's parameters.
+    pub fn contact(&self) -> crate::contact::ContactParams {
+        crate::contact::ContactParams {
+            kappa_rep: self.kappa_rep,
+            range: self.contact_range,
+            surface: self.contact_surface,
+        }
     }
 
     /// Dynamic viscosity of the suspending fluid, η0 = ρ c_s² (τ − ½).
@@ -842,6 +862,9 @@ impl Validator {
                 format!("must be > 0, found {contact_range}"),
             );
         }
+        let contact_surface = get("contact", "surface")
+            .and_then(|v| v.as_bool())
+            .unwrap_or(false);
         let kernel = match get("coupling", "kernel").and_then(|v| v.as_str()) {
             Some("phi3") => 3,
             Some("phi4") => 4,
@@ -983,6 +1006,7 @@ impl Validator {
             cells,
             kappa_rep,
             contact_range,
+            contact_surface,
             kernel,
             stretch,
             scale,

@@ -110,6 +110,7 @@ pub const KEYS: &[KeySpec] = &[
     k("cells", "wall_spring", Kind::Quantity(Dim::TENSION)),
     k("contact", "kappa_rep", Kind::Float),
     k("contact", "range", Kind::Float),
+    k("contact", "surface", Kind::Bool),
     k(
         "coupling",
         "kernel",

@@ -38,6 +38,8 @@ pub struct Cells {
     pub wall_spring: f64,
     /// What the anchors put on the fluid in the last step.
     pub anchor_load: AnchorLoad,
+    /// The triangles around each vertex of the reference mesh (vertex–surface contact).
+    pub rings: crate::contact::surface::Rings,
     /// The neighbour search of the cell–cell repulsion; None for a single cell (none needed).
     pub pairs: Option<PairList>,
     /// What the packer reached (None for a single cell).
@@ -95,6 +97,7 @@ impl Cells {
     ) -> Cells {
         let reference = reference_mesh(c);
         let model = CellModel::new(&reference, membrane_params(c));
+        let rings = crate::contact::surface::Rings::new(&reference.positions, &reference.triangles);
         let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
         let nv = reference.positions.len();
         let n = n_cells * nv;
@@ -113,6 +116,7 @@ impl Cells {
             anchors: vec![[0.0; 3]; wall_cells * nv],
             wall_spring: c.wall_spring,
             anchor_load: AnchorLoad::default(),
+            rings,
             pairs: (n_cells > 1).then(|| PairList::new(size, contact_range)),
             placement: None,
             min_distance: f64::INFINITY,

@@ -6,6 +6,7 @@
 
 pub mod cells;
 pub mod health;
+pub mod overlap;
 pub mod placement;
 pub mod stretch;
 
@@ -78,10 +79,7 @@ impl World {
     pub fn new(plan: &Plan) -> Result<World, SceneError> {
         let cells = match (&plan.cells, plan.box_size) {
             (Some(c), Some(size)) if !plan.is_stretch() => {
-                let contact = ContactParams {
-                    kappa_rep: plan.kappa_rep,
-                    range: plan.contact_range,
-                };
+                let contact = plan.contact();
                 Some(
                     Cells::from_plan_with(c, size, plan.seed, &contact)
                         .map_err(SceneError::Refused)?,
@@ -109,10 +107,7 @@ impl World {
             plan: plan.clone(),
             fluid,
             cells,
-            contact: ContactParams {
-                kappa_rep: plan.kappa_rep,
-                range: plan.contact_range,
-            },
+            contact: plan.contact(),
             kernel: Kernel::from_points(plan.kernel),
             step: 0,
             strain: 0.0,
@@ -158,7 +153,11 @@ impl World {
                 // imposed shear of one step is the list's reference motion.
                 let nv = c.model.n_vertices();
                 let shear = self.plan.shear_rate();
-                c.min_distance = pairs.forces(&self.contact, nv, &c.x, shear, &mut c.f);
+                c.min_distance = if self.contact.surface {
+                    pairs.surface_forces(&self.contact, &c.rings, &c.x, shear, &mut c.f)
+                } else {
+                    pairs.forces(&self.contact, nv, &c.x, shear, &mut c.f)
+                };
             }
             if c.wall_cells > 0 {
                 let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();

@@ -68,6 +68,10 @@ pub struct PlacementReport {
     pub hematocrit_total: f64,
     /// Smallest distance between vertices of different cells at the end of packing.
     pub min_vertex_distance: f64,
+    /// Vertices lying inside another cell at the end of packing (0: no membrane crosses
+    /// another).
+    #[serde(default)]
+    pub vertices_inside: usize,
     /// Initial scale of the shrunken cells.
     pub initial_scale: f64,
     /// Relaxation steps spent growing and relaxing.
@@ -80,12 +84,13 @@ impl PlacementReport {
     /// One line for the start of a run.
     pub fn line(&self) -> String {
         format!(
-            "placed {} cells (+{} wall-layer cells): haematocrit {:.2} % ({:.2} % with the wall layers), minimum vertex distance {:.3}, {} relaxation steps in {:.1} s",
+            "placed {} cells (+{} wall-layer cells): haematocrit {:.2} % ({:.2} % with the wall layers), minimum vertex distance {:.3}, {} vertices inside another cell, {} relaxation steps in {:.1} s",
             self.cells,
             self.wall_cells,
             100.0 * self.hematocrit,
             100.0 * self.hematocrit_total,
             self.min_vertex_distance,
+            self.vertices_inside,
             self.relax_steps,
             self.seconds
         )
@@ -357,8 +362,11 @@ pub fn pack(
     let pack_contact = ContactParams {
         kappa_rep: contact_params.kappa_rep.max(1e-4) * pp.kappa_factor,
         range: range * pp.range_factor,
+        surface: contact_params.surface,
     };
     let mut list = CellList::new(size, pack_contact.range);
+    let mut pairs = contact::PairList::new(size, pack_contact.range);
+    let rings = contact::surface::Rings::new(&reference.positions, &reference.triangles);
     let nfv = n_free * nv;
     let mut f = vec![[0.0; 3]; n_cells * nv];
     let mut energy = vec![0.0; n_free];
@@ -397,7 +405,12 @@ pub fn pack(
         // The free cells' forces are overwritten; the fixed cells' only collect contact.
         batch_forces(&model, &x[..nfv], &mut f[..nfv], &mut energy);
         f[nfv..].fill([0.0; 3]);
-        dmin = contact::cell_forces(&pack_contact, &mut list, nv, &x, &mut f);
+        dmin = if pack_contact.surface {
+            // Growth moves the vertices; the list's rebuild test sees that as displacement.
+            pairs.surface_forces(&pack_contact, &rings, &x, 0.0, &mut f)
+        } else {
+            contact::cell_forces(&pack_contact, &mut list, nv, &x, &mut f)
+        };
         contact::wall_forces(&pack_contact, lz, &x[..nfv], &mut f[..nfv]);
         for (cell, fc) in x[..nfv].chunks_mut(nv).zip(f[..nfv].chunks(nv)) {
             let mut net = [0.0; 3];
@@ -443,12 +456,14 @@ pub fn pack(
             100.0 * ht
         ));
     }
+    let inside = super::overlap::intruders(&x, nv, &reference.triangles, size).len();
     let report = PlacementReport {
         cells: n_free,
         wall_cells: n_wall,
         hematocrit: ht,
         hematocrit_total: ht_total,
         min_vertex_distance: min_d,
+        vertices_inside: inside,
         initial_scale: s0,
         relax_steps: steps,
         seconds: started.elapsed().as_secs_f64(),
