@@ -130,7 +130,7 @@ pub fn guard(plan: &Plan, force: bool, quiet: bool) -> Result<(), AppError> {
 
 /// Writes the results of a run into its folder and returns the files written.
 pub fn write_results(dir: &Path, outcome: &Outcome) -> Result<Vec<PathBuf>, AppError> {
-    Ok(io::export::export(dir, outcome)?)
+    Ok(io::export::export(dir, &outcome.results())?)
 }
 
 /// The world and observer of `--resume FILE`, with `--set`, `--steps` and `--strain` applied.
@@ -172,7 +172,7 @@ pub fn resume_world(req: &RunRequest, snapshot: &Path) -> Result<(World, Observe
             text: world.plan.table.clone(),
         };
         let new = Plan::from_source(&src, &changes)?;
-        let what = world.apply(&changes).map_err(|why| {
+        let what = runner::apply_change(&mut world, &changes).map_err(|why| {
             let msg = format!("--set on a resumed run: {why}");
             if Check::of(&new).first_failure().as_deref() == Some(why.as_str()) {
                 AppError::Refused(format!(
@@ -377,7 +377,7 @@ fn run_stretch(plan: &Plan, req: &RunRequest) -> AppError {
         let r = crate::scene::stretch::run(plan).map_err(AppError::BadInput)?;
         let summary = crate::scene::stretch::summary(plan, &r);
         let p = io::write_summary(&dir, &summary)?;
-        let plot = crate::scene::stretch::plot(&dir, &r);
+        let plot = io::stretch::plot(&dir, &r);
         if !req.quiet {
             eprintln!(
                 "{:>10} {:>12} {:>16} {:>10}",

@@ -35,6 +35,7 @@ pub mod observe;
 pub mod preset;
 pub mod runner;
 pub mod scene;
+pub mod stability_map;
 pub mod study;
 pub mod ui;
 pub mod units;

@@ -1,4 +1,4 @@
-//! The `rheoscope` command line: a thin layer over the library (see INTERFACE.md).
+//! The `rheoscope` command line: a thin layer over the library (see docs/interface.md).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;

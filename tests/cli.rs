@@ -1,5 +1,5 @@
 //! The command line as a user meets it: exit codes and exact messages for bad input
-//! (INTERFACE.md), and every shipped preset loading and passing `check`.
+//! (docs/interface.md), and every shipped preset loading and passing `check`.
 
 use std::fs;
 use std::path::Path;
@@ -234,7 +234,7 @@ fn check_estimates_time_and_memory() {
     assert!((total - sum).abs() < 1e-6 * total, "{total} vs {sum}");
 }
 
-/// `bench ibm` and `bench step` print the JSON keys INTERFACE.md asks of every `bench`, with
+/// `bench ibm` and `bench step` print the JSON keys docs/interface.md asks of every `bench`, with
 /// values that are measurements (positive, the fraction the ratio of the two figures it names);
 /// `bench ibm` on a scene without cells is refused as bad input.
 #[test]

@@ -1,4 +1,4 @@
-//! Validation of the D3Q19 fluid (PHYSICS.md §1) against exact solutions, plus conservation,
+//! Validation of the D3Q19 fluid (docs/model.md) against exact solutions, plus conservation,
 //! determinism and snapshot tests. Small boxes; each test runs well under a few seconds in release.
 //! Boxes are at least 12 nodes along x so that the vectorised chunk path (8 nodes) and the
 //! one-node edge/remainder paths of the kernel are both exercised.
@@ -85,7 +85,7 @@ fn poiseuille(tau: f64, collision: Collision, steps: usize) -> (Vec<f64>, Vec<f6
 }
 
 // 2. Body-force Poiseuille. Setup: 12×2×16, walls at rest, F_x = 1e-5, from rest, until the
-// slowest mode has decayed by e^-35 or more. Reference: u = F/(2ν) z(nz − z) (PHYSICS.md §1);
+// slowest mode has decayed by e^-35 or more. Reference: u = F/(2ν) z(nz − z) (docs/model.md);
 // TRT with Λ = 3/16 and the split Guo source reproduces it exactly (the parabola is a solution
 // of the discrete scheme), so the tolerance is round-off + residual transient, 1e-10 relative.
 // BGK has a τ-dependent constant slip F(16Λ − 3)/(24ν), Λ = (τ − ½)²; it is also exact, so we

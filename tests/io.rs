@@ -93,7 +93,7 @@ fn assert_same_state(a: &Path, b: &Path) {
 /// sample must not leak into the averages) + snapshot + resume to 300, and equal resuming from
 /// the periodic snapshot the straight run wrote at step 100: identical populations (bitwise),
 /// vertex positions, observer state, summary numbers and time series. This is the contract of
-/// INTERFACE.md (`--steps` totals from the start, bit for bit).
+/// docs/interface.md (`--steps` totals from the start, bit for bit).
 #[test]
 fn resume_is_bit_for_bit() {
     let d = scratch("resume");

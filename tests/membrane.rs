@@ -76,7 +76,7 @@ fn fd_error(model: &CellModel, x: &[[f64; 3]], h: f64) -> f64 {
 #[test]
 fn mesh_counts() {
     // Setup: geodesic icosahedra n = 1..5 and 9. Reference: 20 n² triangles, 30 n² edges,
-    // 10 n² + 2 vertices (PHYSICS.md §2; n = 9: 1620 and 812). Exact integers: no tolerance.
+    // 10 n² + 2 vertices (docs/model.md; n = 9: 1620 and 812). Exact integers: no tolerance.
     for n in [1usize, 2, 3, 4, 5, 9] {
         let m = Mesh::icosphere(n);
         assert_eq!(m.triangles.len(), 20 * n * n, "n = {n}");
@@ -148,7 +148,7 @@ fn mesh_closed_outward_euler() {
 
 #[test]
 fn rbc_volume_and_inertia_ellipsoid() {
-    // Setup: r = 9 Evans–Fung cell, n = 9. Reference: PHYSICS.md §2 — volume 1.13–1.15·10³
+    // Setup: r = 9 Evans–Fung cell, n = 9. Reference: docs/model.md — volume 1.13–1.15·10³
     // (asked here 1.10–1.16·10³: the inscribed mesh loses a little), inertia ellipsoid
     // a = b = 1.1 r (±3 %), c = 0.36 r (±5 %), short axis along z, î = +z.
     let m = Mesh::rbc(9.0, 9);
@@ -504,7 +504,7 @@ fn energy_decreases_along_force() {
 #[test]
 fn sphere_bending_energy_is_8_pi_kappa() {
     // Setup: unit sphere meshes n = 16 and 32 with a flat reference (θ_eq = 0), κ_B = 1, the edge
-    // sum √3 κ_B Σ θ². Reference: Helfrich energy of a sphere 8π κ_B (PHYSICS.md §3); the
+    // sum √3 κ_B Σ θ². Reference: Helfrich energy of a sphere 8π κ_B (docs/model.md); the
     // geodesic triangles are not all equilateral, which leaves a discretisation offset of the
     // order of a percent: 2 %.
     let b = BendingParams { kappa_b: 1.0 };
@@ -582,7 +582,7 @@ type TriangleLaw = dyn Fn(&[f64; 4], [f64; 3], [f64; 3]) -> (f64, [f64; 3], [f64
 fn small_strain_shear_modulus_is_kappa_s_over_3() {
     // Setup: a flat square patch (two triangles) in simple shear x → x + γ y, γ = 1e-4, and the
     // shear stress read off the force on the top edge. Reference: G_s = κ_S/3 for both laws
-    // (PHYSICS.md §3): energy per area w = G_s γ²/2 and shear traction σ_xy = G_s γ, up to O(γ²)
+    // (docs/model.md): energy per area w = G_s γ²/2 and shear traction σ_xy = G_s γ, up to O(γ²)
     // corrections (1e-4 relative) — tolerance 1e-3.
     let ks = 0.9;
     let laws: [(&str, Box<TriangleLaw>); 2] = [

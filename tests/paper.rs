@@ -5,7 +5,7 @@ use rheoscope::study::paper::{
     crossing, paper_eta_rel, paper_taylor_d, power_fit, steps_per_strain, tau_for, PaperSweep,
 };
 
-/// PHYSICS §7: the 35 % fit read as a stress law gives η/η0 ≈ 3.3 at Ca = 0.1
+/// docs/model.md: the 35 % fit read as a stress law gives η/η0 ≈ 3.3 at Ca = 0.1
 /// (2.0 × 0.1^−0.22 = 3.32), and the 45 % one adds the yield term a/Ca.
 #[test]
 fn viscosity_fit_reading() {

@@ -1,4 +1,4 @@
-//! Dense suspensions (PHYSICS.md §4, §6): packing by growth, cell–cell contact, and the
+//! Dense suspensions (docs/model.md): packing by growth, cell–cell contact, and the
 //! rheology of a small sheared suspension. CI sizes: boxes of 16³–20³ with coarse cells
 //! (r = 3, n = 3: 92 vertices, mean edge ≈ 1 spacing), seconds each.
 
@@ -37,7 +37,7 @@ fn world(overrides: &[Override]) -> Result<World, SceneError> {
 
 /// Packing reaches the asked haematocrit (to the rounding of one cell: |ΔHt| ≤ V0/(2 V_box))
 /// with every pair of vertices of different cells more than 0.3 apart (the acceptance bound of
-/// PHYSICS §4 / the brief), and the same seed gives bit-identical positions, another seed
+/// docs/model.md), and the same seed gives bit-identical positions, another seed
 /// different ones.
 #[test]
 fn placement_reaches_target_and_is_deterministic() {
@@ -280,7 +280,7 @@ fn run(overrides: Vec<Override>, name: &str) -> serde_json::Value {
 ///   (its spread is the unsteadiness of the time average: fluctuations of the layer stresses
 ///   over 8 strain units of a few dozen cells);
 /// - route (ii) (fluid stress + stresslet of the central cells) agrees with the wall stress
-///   within 10 %: PHYSICS asks 5 % in steady state; with ~17 cells in the central band the
+///   within 10 %: the model asks 5 % in steady state; with ~17 cells in the central band the
 ///   stresslet average over 8 strain units fluctuates by several percent (measured: 1.8 %
 ///   at 25 %, 5 % at 35 %), so 10 % is what a CI-size run can promise.
 #[test]

@@ -1,4 +1,4 @@
-//! D3Q19 lattice-Boltzmann fluid between moving walls (PHYSICS.md §1, §8).
+//! D3Q19 lattice-Boltzmann fluid between moving walls (docs/model.md; limits in docs/stability.md).
 //!
 //! Lattice units throughout (Δx = Δt = 1, ρ0 = 1). The box is `[nx, ny, nz]`, periodic in x and
 //! y, with half-way bounce-back walls at z = 0 (velocity (−U, 0, 0)) and z = nz (velocity
@@ -15,7 +15,7 @@
 //! 19 × 8 B (f64) or 19 × 4 B (f32) per node plus two ghost layers, plus 24 B per node for the
 //! optional force field.
 //!
-//! Stability (PHYSICS.md §8): τ must exceed ½ (BGK is fragile below ≈ 0.55, prefer TRT there); the
+//! Stability (docs/stability.md): τ must exceed ½ (BGK is fragile below ≈ 0.55, prefer TRT there); the
 //! wall speed is a Mach number Ma = √3 U, density varies by about Ma², so keep U ≲ 0.1.
 
 mod kernel;

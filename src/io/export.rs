@@ -22,20 +22,34 @@ use serde_json::Value;
 use super::hdf5::{Attr, Group};
 use super::plot::{Line, Panel};
 use crate::observe::cells::{CellObserver, TAYLOR_BIN, THETA_BIN_DEG};
-use crate::runner::Outcome;
+use crate::observe::Observer;
+use crate::scene::World;
+
+/// What an export writes: the world and observer at the end (or now), why the run ended, and
+/// its `summary.json` object (the caller composes it).
+pub struct RunResults<'a> {
+    /// The world.
+    pub world: &'a World,
+    /// The observer with all samples.
+    pub observer: &'a Observer,
+    /// The `stop_reason` string (`completed`, `interrupted`, `unstable`).
+    pub stop_reason: &'a str,
+    /// The `summary.json` object.
+    pub summary: serde_json::Map<String, Value>,
+}
 
 /// The `format` attribute of `run.h5`.
 pub const RUN_FORMAT: &str = "rheoscope-run";
 
 /// Writes the results so far into `dir` and returns the files written.
-pub fn export(dir: &std::path::Path, outcome: &Outcome) -> Result<Vec<PathBuf>, super::IoError> {
-    let summary = outcome.summary();
+pub fn export(dir: &Path, outcome: &RunResults) -> Result<Vec<PathBuf>, super::IoError> {
+    let summary = &outcome.summary;
     let mut files = vec![
-        super::write_summary(dir, &summary)?,
+        super::write_summary(dir, summary)?,
         super::write_timeseries(dir, outcome.observer.columns(), &outcome.observer.samples)?,
-        write_run_h5(dir, outcome, &summary)?,
+        write_run_h5(dir, outcome, summary)?,
     ];
-    files.extend(super::xdmf::write(dir, &outcome.world)?);
+    files.extend(super::xdmf::write(dir, outcome.world)?);
     files.extend(write_plots(dir, outcome)?);
     Ok(files)
 }
@@ -43,10 +57,10 @@ pub fn export(dir: &std::path::Path, outcome: &Outcome) -> Result<Vec<PathBuf>, 
 /// Writes `run.h5` and returns its path.
 pub fn write_run_h5(
     dir: &Path,
-    outcome: &Outcome,
+    outcome: &RunResults,
     summary: &serde_json::Map<String, Value>,
 ) -> Result<PathBuf, super::IoError> {
-    let w = &outcome.world;
+    let w = outcome.world;
     let plan = &w.plan;
     let mut root = Group::new();
     root.attr("format", Attr::Str(RUN_FORMAT.into()))
@@ -59,7 +73,7 @@ pub fn write_run_h5(
         .attr("seed", Attr::U64(plan.seed))
         .attr("steps", Attr::U64(w.step))
         .attr("strain", Attr::F64(w.strain))
-        .attr("stop_reason", Attr::Str(outcome.reason.as_str().into()))
+        .attr("stop_reason", Attr::Str(outcome.stop_reason.into()))
         .attr(
             "plan_json",
             Attr::Str(serde_json::to_string(plan).expect("a plan serialises")),
@@ -101,7 +115,7 @@ pub fn write_run_h5(
             _ => {}
         }
     }
-    let o = &outcome.observer;
+    let o = outcome.observer;
     if !o.samples.is_empty() {
         let tg = root.group("timeseries");
         let ns = o.samples.len();
@@ -182,8 +196,8 @@ fn write_cell_results(root: &mut Group, co: &CellObserver, w: &crate::scene::Wor
 
 /// The time-series panels: the paper's cell observables for cell scenes, the wall stress,
 /// Couette error and mass drift for fluid-only ones.
-fn timeseries_panels(outcome: &Outcome) -> Vec<Panel> {
-    let o = &outcome.observer;
+fn timeseries_panels(outcome: &RunResults) -> Vec<Panel> {
+    let o = outcome.observer;
     let wanted: &[(&str, &str, &str)] = if outcome.world.cells.is_some() {
         &[
             ("omega_over_shear", "tumbling rate ω/γ̇", "ω/γ̇"),
@@ -226,7 +240,7 @@ fn timeseries_panels(outcome: &Outcome) -> Vec<Panel> {
 
 /// Writes `timeseries.png/.svg` (when there are samples) and `profiles.png/.svg` (when there
 /// is a fluid).
-pub fn write_plots(dir: &Path, outcome: &Outcome) -> Result<Vec<PathBuf>, super::IoError> {
+pub fn write_plots(dir: &Path, outcome: &RunResults) -> Result<Vec<PathBuf>, super::IoError> {
     let mut files = Vec::new();
     if outcome.observer.samples.len() > 1 {
         let panels = timeseries_panels(outcome);

@@ -7,6 +7,7 @@ pub mod export;
 pub mod hdf5;
 pub mod plot;
 pub mod snapshot;
+pub mod stretch;
 pub mod xdmf;
 
 use std::fs;

@@ -2,7 +2,7 @@
 //!
 //! E_A = (κ_A/2)(A − A0)²/A0 with A = Σ_t A_t; ∂E_A/∂x = κ_A (A − A0)/A0 · ∂A/∂x and, for the
 //! triangle (a, b, c) with unit normal n̂, ∇_a A_t = ½ (x_b − x_c) × n̂ (and cyclic).
-//! Source: Krüger et al. (2013); PHYSICS.md §3.
+//! Source: Krüger et al. (2013); docs/model.md.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,4 @@
-//! Geometric observables of a closed, outward-oriented triangle mesh (PHYSICS.md §6): area,
+//! Geometric observables of a closed, outward-oriented triangle mesh (docs/model.md): area,
 //! enclosed volume, centroids, the inertia tensor of the enclosed uniform solid, the equivalent
 //! inertia ellipsoid and its orientation ô, the intrinsic orientation î, and the membrane angular
 //! momentum.

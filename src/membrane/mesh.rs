@@ -4,7 +4,7 @@
 //! The geodesic icosahedron of frequency n subdivides each of the 20 faces of an icosahedron
 //! (oriented with a vertex on +z) into n² triangles and projects the vertices onto the unit
 //! sphere: 20 n² triangles, 30 n² edges and 10 n² + 2 vertices (n = 9: 1620 facets, 812 vertices,
-//! the mesh of Krüger et al.). The red blood cell map (PHYSICS.md §2) is
+//! the mesh of Krüger et al.). The red blood cell map (docs/model.md) is
 //! (x, y, z) → (R x, R y, ½ R z (C0 + C1 ρ² + C2 ρ⁴)), ρ² = x² + y², with the Evans–Fung
 //! constants C0 = 0.207, C1 = 2.003, C2 = −1.123.
 //!

@@ -2,7 +2,7 @@
 //!
 //! w_NH = (κ_S/6)(I1 − 1 + 1/(I2 + 1)) per reference area, integrated over linear triangles by
 //! `shear`. Source: Ramanujan & Pozrikidis, J. Fluid Mech. 361 (1998); Barthès-Biesel, Diaz &
-//! Dhenin, J. Fluid Mech. 460 (2002); PHYSICS.md §3. κ_S is the surface Young modulus
+//! Dhenin, J. Fluid Mech. 460 (2002); docs/model.md. κ_S is the surface Young modulus
 //! E_s = 3 G_s, so the small-strain shear modulus is G_s = κ_S/3 (surface Poisson ratio ½).
 
 use super::real::Real;

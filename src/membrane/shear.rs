@@ -3,7 +3,7 @@
 //!
 //! Source: Krüger, Varnik & Raabe, "Efficient and accurate simulations of deformable particles
 //! immersed in a fluid using a combined immersed boundary lattice Boltzmann finite element
-//! method", Comput. Math. Appl. 61 (2011); PHYSICS.md §3. Energy of one triangle:
+//! method", Comput. Math. Appl. 61 (2011); docs/model.md. Energy of one triangle:
 //! E_t = A0_t w(I1, I2) with I1 = tr C − 2, I2 = det C − 1, C = FᵀF, F = D_s D_m⁻¹.
 //! The first Piola stress is P = ∂w/∂F = 2 w₁ F + 2 w₂ F adj(C) (w_k = ∂w/∂I_k), and the forces
 //! on vertices 1 and 2 are the columns of H = −A0 P D_m⁻ᵀ = −A0 D_s K with the symmetric 2×2

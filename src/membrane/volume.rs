@@ -3,7 +3,7 @@
 //! E_V = (κ_V/2)(V − V0)²/V0 with V = Σ_t y_a·(y_b × y_c)/6 over outward triangles, y = x − x_ref
 //! for any fixed point x_ref (the enclosed volume of a closed surface does not depend on it; the
 //! cell model takes its first vertex, which keeps round-off independent of where the cell is);
-//! ∇_a of one triangle's term is (y_b × y_c)/6. Source: Krüger et al. (2013); PHYSICS.md §3.
+//! ∇_a of one triangle's term is (y_b × y_c)/6. Source: Krüger et al. (2013); docs/model.md.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,4 @@
-//! Cell observables of the paper (PHYSICS.md §6): inertia-ellipsoid semi-axes and orientation
+//! Cell observables of the paper (docs/model.md): inertia-ellipsoid semi-axes and orientation
 //! ô, intrinsic orientation î, inclination θ, tumbling frequency ω̄ (unwrapped angle of ô),
 //! membrane angular velocity ω*, flips of ô and î, order tensor Q, Taylor deformation D_a,
 //! volume and area drift.

@@ -13,6 +13,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Map, Value};
 
+use crate::check::Check;
+use crate::io::export::RunResults;
 use crate::observe::{Observer, Sample};
 use crate::preset::Override;
 use crate::scene::health::{self, HealthLimits, HealthScratch};
@@ -228,30 +230,58 @@ pub struct Outcome {
 impl Outcome {
     /// The full `summary.json` object.
     pub fn summary(&self) -> Map<String, Value> {
-        let w = &self.world;
-        let mut m = Map::new();
-        m.insert("preset".into(), json!(w.plan.name));
-        m.insert("seed".into(), json!(w.plan.seed));
-        m.insert("steps".into(), json!(w.step));
-        m.insert("strain".into(), json!(w.strain));
-        m.insert("wall_seconds".into(), json!(self.wall_seconds));
-        let sps = if self.wall_seconds > 0.0 {
-            self.steps_run as f64 / self.wall_seconds
-        } else {
-            0.0
-        };
-        m.insert("steps_per_second".into(), json!(sps));
-        m.insert("mlups".into(), json!(sps * w.plan.nodes() as f64 / 1e6));
-        if let Some(b) = w.plan.box_size {
-            m.insert("box".into(), json!(b));
-        }
-        m.extend(self.observer.summary(w));
-        m.insert("stop_reason".into(), json!(self.reason.as_str()));
-        if let Some(h) = &self.health {
-            m.insert("health".into(), json!(h));
-        }
-        m
+        summary(
+            &self.world,
+            &self.observer,
+            self.reason,
+            self.wall_seconds,
+            self.steps_run,
+            self.health.as_deref(),
+        )
     }
+
+    /// What an export of this outcome writes.
+    pub fn results(&self) -> RunResults<'_> {
+        RunResults {
+            world: &self.world,
+            observer: &self.observer,
+            stop_reason: self.reason.as_str(),
+            summary: self.summary(),
+        }
+    }
+}
+
+/// The `summary.json` object of a run: `steps_run` steps stepped in `wall_seconds`.
+pub fn summary(
+    w: &World,
+    observer: &Observer,
+    reason: StopReason,
+    wall_seconds: f64,
+    steps_run: u64,
+    health: Option<&str>,
+) -> Map<String, Value> {
+    let mut m = Map::new();
+    m.insert("preset".into(), json!(w.plan.name));
+    m.insert("seed".into(), json!(w.plan.seed));
+    m.insert("steps".into(), json!(w.step));
+    m.insert("strain".into(), json!(w.strain));
+    m.insert("wall_seconds".into(), json!(wall_seconds));
+    let sps = if wall_seconds > 0.0 {
+        steps_run as f64 / wall_seconds
+    } else {
+        0.0
+    };
+    m.insert("steps_per_second".into(), json!(sps));
+    m.insert("mlups".into(), json!(sps * w.plan.nodes() as f64 / 1e6));
+    if let Some(b) = w.plan.box_size {
+        m.insert("box".into(), json!(b));
+    }
+    m.extend(observer.summary(w));
+    m.insert("stop_reason".into(), json!(reason.as_str()));
+    if let Some(h) = health {
+        m.insert("health".into(), json!(h));
+    }
+    m
 }
 
 /// Options of a run.
@@ -370,7 +400,7 @@ pub fn run_loop_with(
             match cmd {
                 Some(Command::Pause) => paused = true,
                 Some(Command::Resume) => paused = false,
-                Some(Command::Set(changes)) => match world.apply(&changes) {
+                Some(Command::Set(changes)) => match apply_change(&mut world, &changes) {
                     Ok(what) => {
                         observer.restart_averages();
                         let _ = events.send(Event::Applied(what));
@@ -390,18 +420,21 @@ pub fn run_loop_with(
                     }
                 }
                 Some(Command::Export) => {
-                    let o = Outcome {
-                        world,
-                        observer,
-                        reason: StopReason::Completed,
-                        wall_seconds: stepping.as_secs_f64(),
-                        steps_run: 0,
-                        health: None,
+                    let reason = StopReason::Completed;
+                    let results = RunResults {
+                        world: &world,
+                        observer: &observer,
+                        stop_reason: reason.as_str(),
+                        summary: summary(
+                            &world,
+                            &observer,
+                            reason,
+                            stepping.as_secs_f64(),
+                            0,
+                            None,
+                        ),
                     };
-                    let res = crate::io::export::export(&opts.out_dir, &o);
-                    world = o.world;
-                    observer = o.observer;
-                    match res {
+                    match crate::io::export::export(&opts.out_dir, &results) {
                         Ok(files) => {
                             let _ = events.send(Event::Exported(files));
                         }
@@ -469,7 +502,7 @@ pub fn run_loop_with(
                     value: v.clone(),
                 })
                 .collect();
-            match world.apply(&changes) {
+            match apply_change(&mut world, &changes) {
                 Ok(what) => {
                     observer.restart_averages();
                     let _ = events.send(Event::Applied(format!(
@@ -547,6 +580,16 @@ pub fn run_loop_with(
         wall_seconds: stepping.as_secs_f64(),
         health: health_issue,
     }
+}
+
+/// Applies a live change at the step boundary: the changed plan is checked like a preset
+/// before it reaches the world. Returns what changed, or why it was refused.
+pub fn apply_change(world: &mut World, changes: &[Override]) -> Result<String, String> {
+    let new = world.changed_plan(changes)?;
+    if let Some(bad) = Check::of(&new).first_failure() {
+        return Err(bad);
+    }
+    Ok(world.adopt(new, changes))
 }
 
 /// Strain of averaging after which the live run reports impossible results: shorter averages

@@ -217,9 +217,10 @@ impl World {
         self.strain += self.plan.shear_rate();
     }
 
-    /// Applies a live parameter change at the step boundary, validated like a preset.
-    /// Returns a description of what changed, or the reason for refusing.
-    pub fn apply(&mut self, changes: &[Override]) -> Result<String, String> {
+    /// The plan a live change gives, validated like a preset; refused if it changes what a
+    /// running world cannot (the box, the cells' number, shape, size or mesh). The caller checks
+    /// its stability (`check`) before handing it to [`World::adopt`].
+    pub fn changed_plan(&self, changes: &[Override]) -> Result<Plan, String> {
         let src = crate::preset::Source {
             origin: "live change".into(),
             name: self.plan.name.clone(),
@@ -247,10 +248,12 @@ impl World {
                 return Err("the cells' number, shape, size and mesh cannot change during a run; restart with the new preset".into());
             }
         }
-        let verdict = crate::check::Check::of(&new);
-        if let Some(bad) = verdict.first_failure() {
-            return Err(bad);
-        }
+        Ok(new)
+    }
+
+    /// Takes on a plan from [`World::changed_plan`] at the step boundary (new moduli, wall
+    /// speed, τ); returns a description of `changes`.
+    pub fn adopt(&mut self, new: Plan, changes: &[Override]) -> String {
         if let (Some(cells), Some(c)) = (self.cells.as_mut(), new.cells.as_ref()) {
             let params = cells::membrane_params(c);
             if params != *cells.model.params() {
@@ -268,7 +271,7 @@ impl World {
             .map(|c| format!("{} = {}", c.key, c.value))
             .collect();
         self.plan = new;
-        Ok(what.join(", "))
+        what.join(", ")
     }
 }
 

@@ -1,8 +1,7 @@
 //! The optical-tweezers stretching scene: one cell, no fluid, a ladder of pulling forces,
 //! static equilibrium for each (see `membrane::stretch`). Physical units throughout: the
-//! preset's quantities are converted back from lattice units with its `[units]` scale.
-
-use std::path::{Path, PathBuf};
+//! preset's quantities are converted back from lattice units with its `[units]` scale. The
+//! plot of a ladder is drawn by `io::stretch`.
 
 use serde_json::{json, Map, Value};
 
@@ -233,49 +232,4 @@ pub fn summary(plan: &Plan, r: &StretchRun) -> Map<String, Value> {
         m.insert("health".into(), json!("some forces did not reach the tolerance within the iteration limit (see `converged`)"));
     }
     m
-}
-
-/// Plots diameters against force beside the measured means, PNG and SVG.
-pub fn plot(dir: &Path, r: &StretchRun) -> Result<Vec<PathBuf>, String> {
-    use crate::io::plot::{Line, Panel};
-    let line = |label: &str, points: Vec<(f64, f64)>, dashed: bool| Line {
-        label: label.into(),
-        points,
-        dashed,
-    };
-    let m = MILLS_2004;
-    let panel = Panel {
-        title: format!(
-            "optical-tweezers stretch, kappa_S = {:.1} uN/m",
-            r.config.params.kappa_s
-        ),
-        x_label: "force per end (pN)".into(),
-        y_label: "diameter (um)".into(),
-        lines: vec![
-            line(
-                "axial",
-                r.points.iter().map(|p| (p.force_pn, p.axial_um)).collect(),
-                false,
-            ),
-            line(
-                "transverse",
-                r.points
-                    .iter()
-                    .map(|p| (p.force_pn, p.transverse_um))
-                    .collect(),
-                false,
-            ),
-            line(
-                "axial, Mills et al. 2004",
-                m.iter().map(|p| (p.force_pn, p.axial_um)).collect(),
-                true,
-            ),
-            line(
-                "transverse, Mills et al. 2004",
-                m.iter().map(|p| (p.force_pn, p.transverse_um)).collect(),
-                true,
-            ),
-        ],
-    };
-    crate::io::plot::write(dir, "stretch", &[panel], 1).map_err(|e| e.to_string())
 }

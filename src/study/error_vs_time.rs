@@ -1,6 +1,6 @@
 //! `study error-vs-time`: for three validation cases, a ladder of settings (resolution, mesh
 //! frequency, IB kernel, collision operator, storage precision), each rung's error against an
-//! analytic or finest answer beside the wall-clock seconds it cost (PHYSICS.md §8), so a user
+//! analytic or finest answer beside the wall-clock seconds it cost (docs/stability.md), so a user
 //! can pick the cheapest setting that meets a tolerance.
 //!
 //! (a) `shear-wave`: the fluid alone; the lowest no-slip shear mode u_x = U sin(πz/L_z) decays as
@@ -27,7 +27,7 @@ use crate::preset::{parse_value, Override};
 
 /// Capillary number of the capsule case, Ca = η γ̇ r/κ_S.
 ///
-/// Convention (PHYSICS.md §3): κ_S is the surface Young modulus E_s = 3 G_s of the Skalak law
+/// Convention (docs/model.md): κ_S is the surface Young modulus E_s = 3 G_s of the Skalak law
 /// with C = 1 (small-strain shear modulus G_s = κ_S/3, area modulus K_s = κ_S). The linear theory
 /// (rigid-sphere traction 5η E·n on a sphere balanced by a Hookean membrane) gives
 /// D = (5/4)(2 + ν_s)/(1 + ν_s) η γ̇ r/G_s, i.e. (25/12) η γ̇ r/G_s = (25/4) η γ̇ r/E_s for

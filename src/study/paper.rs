@@ -18,7 +18,7 @@ use crate::preset::{parse_value, Override};
 /// The paper's critical effective capillary number of the tumbling-to-tank-treading crossover.
 pub const CA_STAR_CR: f64 = 0.2;
 
-/// Smallest τ used (BGK grows fragile below about 0.55, PHYSICS §8).
+/// Smallest τ used (BGK grows fragile below about 0.55, docs/stability.md).
 pub const TAU_MIN: f64 = 0.55;
 
 /// The paper's Fig. 2 fits (Ht, a, b, c) of "η/η0 = a + b Ca^c".
@@ -29,7 +29,7 @@ pub const VISCOSITY_FITS: [(f64, f64, f64, f64); 4] = [
     (0.65, 0.043, 5.0, 0.71),
 ];
 
-/// The paper's viscosity fit at `ht` read as a stress law (PHYSICS §7): Ca* = a + b Ca^c, so
+/// The paper's viscosity fit at `ht` read as a stress law (docs/model.md): Ca* = a + b Ca^c, so
 /// η/η0 = a/Ca + b Ca^(c−1); None for a haematocrit the paper did not fit.
 pub fn paper_eta_rel(ht: f64, ca: f64) -> Option<f64> {
     VISCOSITY_FITS
@@ -681,7 +681,7 @@ fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
     }
     md.push_str("\n## Beside the paper\n\n");
     // Fig. 2: viscosity.
-    md.push_str("**Fig. 2, viscosity against Ca.** The paper's fits read as a stress law Ca* = a + b Ca^c (η/η0 = a/Ca + b Ca^(c−1), PHYSICS §7). Ours: a power law η/η0 = B Ca^(C−1) (a = 0) fitted per series, to the central η/η0 and to η_wall.\n\n| series | B, C (central η) | B, C (η_wall) | paper (a, b, c) | central η / paper (mean over Ca) | η_wall / paper |\n|---|---|---|---|---|---|\n");
+    md.push_str("**Fig. 2, viscosity against Ca.** The paper's fits read as a stress law Ca* = a + b Ca^c (η/η0 = a/Ca + b Ca^(c−1), docs/model.md). Ours: a power law η/η0 = B Ca^(C−1) (a = 0) fitted per series, to the central η/η0 and to η_wall.\n\n| series | B, C (central η) | B, C (η_wall) | paper (a, b, c) | central η / paper (mean over Ca) | η_wall / paper |\n|---|---|---|---|---|---|\n");
     for s in sweep.series.iter().filter(|s| s.ht.is_some()) {
         let ht = s.ht.unwrap_or(0.0);
         let pts = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<(f64, f64)> {

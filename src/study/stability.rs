@@ -1,4 +1,4 @@
-//! The measured stability map (PHYSICS.md §8): one-parameter sweeps around the `single-cell`
+//! The measured stability map (docs/stability.md): one-parameter sweeps around the `single-cell`
 //! preset and a κ_S × τ map, each case a forced 3000-step headless run recorded as stable or
 //! unstable (with the health check, its step and message). The boundaries go into
 //! `data/stability.toml` in dimensionless form, which `check` compiles in.
@@ -33,6 +33,7 @@ use std::time::Instant;
 
 use crate::headless::{self, AppError, RunRequest};
 use crate::preset::{parse_value, Override};
+pub use crate::stability_map::mesh_edge;
 
 /// Steps per case.
 pub const STEPS: u64 = 3000;
@@ -51,12 +52,6 @@ const SUSPENSION_PRESET: &str = "suspension-ht45";
 const SUSPENSION_SEEDS: [u64; 3] = [1, 2, 3];
 /// Strain units per suspension case in the full study; `--quick` keeps the preset's own 8.
 const SUSPENSION_STRAIN: f64 = 20.0;
-
-/// Approximate mean mesh edge (lattice spacings) of a cell of radius `r` and mesh frequency `n`:
-/// the icosphere edge ≈ 1.05 r/n (the RBC map shortens some edges). `check` uses the same.
-pub fn mesh_edge(radius: f64, n: usize) -> f64 {
-    1.05 * radius / n.max(1) as f64
-}
 
 /// One case of the study.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -571,7 +566,7 @@ pub fn boundaries(cases: &[Case]) -> Vec<(&'static str, Option<Bound>, String)> 
 /// The text of `stability.toml`.
 pub fn limits_toml(cases: &[Case], quick: bool) -> String {
     let mut s = format!(
-        "# Measured stability limits (PHYSICS.md §8), compiled into `rheoscope check`.\n\
+        "# Measured stability limits (docs/stability.md), compiled into `rheoscope check`.\n\
          # Written by `rheoscope study stability{}` on {} ({} cases, {STEPS} steps each but the suspension ones;\n\
          # base point: the single-cell preset r = 4, n = 4, 24x16x24, BGK tau = 1,\n\
          # moduli (kS, kB, ka, kA, kV) = (0.02, 8e-4, 1, 1, 1), wall speed held at {BASE_WALL_SPEED};\n\
@@ -807,7 +802,7 @@ mod tests {
             c.outcome = outcome(c, "unstable").into();
         }
         assert_eq!(bound(&cases), Some((1.0, Some(1.25))));
-        let m = crate::check::Measured::parse(&limits_toml(&cases, false)).unwrap();
+        let m = crate::stability_map::Measured::parse(&limits_toml(&cases, false)).unwrap();
         let l = m.suspension_kappa_alpha.expect("read back");
         assert_eq!((l.stable, l.unstable), (1.0, Some(1.25)));
         for c in cases.iter_mut() {

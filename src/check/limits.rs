@@ -1,0 +1,247 @@
+//! Stability verdicts against the measured map and the textbook limits.
+
+use super::report::sig;
+use super::{Limit, Measured, Verdict};
+use super::{TAU_MIN_BGK, TAU_MIN_TRT, WALL_SPEED_ACCURATE, WALL_SPEED_MAX};
+use crate::fluid::Collision;
+use crate::preset::Plan;
+use crate::units;
+
+/// Smallest RBC radius that held its shape in sheared suspensions (lattice spacings).
+const SUSPENSION_MIN_RADIUS: f64 = 6.0;
+/// The paper's cell radius, and the haematocrit from which r below it is warned for long runs.
+const PAPER_RADIUS: f64 = 9.0;
+const DENSE_HT: f64 = 0.4;
+
+/// Biconcave cells of r < 6 in a suspension crease and fold where neighbours press. Measured at
+/// Ca = 0.1 up to strain 8 with edges ≈ 1: r = 4 folded at 45 % (strain 3.3 and 4.1) and at 35 %
+/// (strain ≈ 5, both packings with the packer's bending floor); r = 5 at 35 % on one seed of
+/// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 two of two at
+/// 45 %. The dimple of r = 4 is 0.8 spacings thick, under the IB kernel's reach. A warning, not a
+/// refusal: short and dilute runs of coarse cells finish. Over 20 strain units (session 20,
+/// `suspension-ht45`, the paper's moduli, seeds 1–6) r = 6 at 45 % ran for three seeds, folded
+/// for two (strain 4.4 and 10.6) and blew up for one (8.4), so dense scenes below the paper's
+/// r = 9 are warned too.
+pub(super) fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict {
+    let ok = radius >= SUSPENSION_MIN_RADIUS;
+    let dense = hematocrit >= DENSE_HT && radius < PAPER_RADIUS;
+    Verdict {
+        name: "cell_radius",
+        value: radius,
+        limit: format!(
+            "r ≥ {SUSPENSION_MIN_RADIUS} for biconcave cells in a suspension (warned, not refused)"
+        ),
+        ok: true,
+        warning: if !ok {
+            Some(format!(
+                "cell_radius: biconcave cells of r = {radius} in a suspension crease where neighbours press and usually fold within a few strain units (the health check then stops the run); use cells.radius ≥ {SUSPENSION_MIN_RADIUS} with cells.mesh_frequency = radius (edges ≈ 1 spacing)"
+            ))
+        } else if dense {
+            Some(format!(
+                "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units: about half such runs fold or blow up first (measured at 45 %, r = 6, the paper's moduli: of six seeds two folded, at strain 4.4 and 10.6, and one blew up, at 8.4); a health check then stops the run and keeps its last good snapshot; the paper's r = {PAPER_RADIUS} was not run that long here",
+                100.0 * hematocrit
+            ))
+        } else {
+            None
+        },
+        way_out: String::new(),
+        fit: false,
+    }
+}
+
+/// A verdict against a measured upper limit: refused only where an unstable case was found;
+/// beyond the largest stable value tried with no unstable one found it warns.
+pub(super) fn upper_verdict(
+    name: &'static str,
+    what: &str,
+    value: f64,
+    lim: Option<Limit>,
+    way_out: &str,
+) -> Option<Verdict> {
+    let l = lim?;
+    let (ok, limit) = match l.unstable {
+        Some(u) => (
+            value <= l.stable,
+            format!(
+                "{what} ≤ {} (measured; unstable at {})",
+                sig(l.stable),
+                sig(u)
+            ),
+        ),
+        None => (
+            true,
+            format!("{what} ≤ {} tried, all stable", sig(l.stable)),
+        ),
+    };
+    Some(Verdict {
+        name,
+        value,
+        limit,
+        ok,
+        warning: (l.unstable.is_none() && value > l.stable).then(|| {
+            format!(
+                "{name}: {what} = {} is beyond the measured map (stable up to {}): watch the health checks; {way_out}",
+                sig(value),
+                sig(l.stable)
+            )
+        }),
+        way_out: way_out.into(),
+        fit: false,
+    })
+}
+
+/// The stability verdicts of a plan with a fluid (`suspension`: several cells, held to the
+/// dense suspension's limits where tighter), with their derived rows and the parameters that
+/// have no measured limit.
+pub(super) fn verdicts(
+    plan: &Plan,
+    suspension: bool,
+) -> (Vec<(&'static str, String)>, Vec<Verdict>, Vec<String>) {
+    let mut row = Vec::new();
+    let mut verdicts = Vec::new();
+    let mut unmapped = Vec::new();
+    let tau = plan.fluid.tau;
+    let u = plan.wall_speed();
+    let ma = units::mach(u);
+    let m = Measured::get();
+    let tighter_min = |c: f64, l: Option<Limit>| match l {
+        Some(Limit {
+            stable,
+            unstable: Some(_),
+        }) => c.max(stable),
+        _ => c,
+    };
+    if let Some(c) = plan.cells.as_ref() {
+        let edge = crate::stability_map::mesh_edge(c.radius, c.mesh_frequency);
+        // Lattice units: ρ = Δx = Δt = 1.
+        let xs = c.kappa_s;
+        let xa = c.kappa_alpha;
+        let xb = c.kappa_b / (edge * edge);
+        row.push(("kappa_S dt^2/(rho dx^3)", sig(xs)));
+        row.push(("kappa_alpha dt^2/(rho dx^3)", sig(xa)));
+        row.push(("kappa_B dt^2/(rho dx^3 l^2)", sig(xb)));
+        let (lim_a, dense) =
+            Measured::for_scene(m.kappa_alpha, m.suspension_kappa_alpha, suspension);
+        let what_a = if dense {
+            "κ_α Δt²/(ρ Δx³) in a suspension (measured at 45 % over 20 strain units)"
+        } else {
+            "κ_α Δt²/(ρ Δx³)"
+        };
+        verdicts.extend(upper_verdict(
+            "kappa_s",
+            "κ_S Δt²/(ρ Δx³)",
+            xs,
+            m.kappa_s,
+            "a smaller cells.kappa_s in lattice units, keeping Ca by lowering the shear rate with it (raising τ does not help: the limit is inertial); for fixed physical moduli a finer lattice at the same τ (κ Δt²/(ρ Δx³) ∝ Δx)",
+        ));
+        verdicts.extend(upper_verdict(
+            "kappa_alpha",
+            what_a,
+            xa,
+            lim_a,
+            "a smaller cells.kappa_alpha (local area is then held more loosely; κ_A still holds the total area)",
+        ));
+        verdicts.extend(upper_verdict(
+            "kappa_b",
+            "κ_B Δt²/(ρ Δx³ ℓ²)",
+            xb,
+            m.kappa_b,
+            "a smaller cells.kappa_b, or a coarser mesh (smaller cells.mesh_frequency)",
+        ));
+        // Measured at the map's base point only (r = 4, n = 4): how these move with the
+        // radius and the mesh is not mapped; without a measured limit they are listed
+        // as not mapped.
+        for (name, what, value, lim, way) in [
+            (
+                "kappa_a",
+                "κ_A",
+                c.kappa_a,
+                m.kappa_a,
+                "a smaller cells.kappa_a (the total area is then held more loosely)",
+            ),
+            (
+                "kappa_v",
+                "κ_V",
+                c.kappa_v,
+                m.kappa_v,
+                "a smaller cells.kappa_v (the volume is then held more loosely)",
+            ),
+        ] {
+            match upper_verdict(name, what, value, lim, way) {
+                Some(v) => verdicts.push(v),
+                None => unmapped.push(format!("{name} = {}", sig(value))),
+            }
+        }
+        if c.wall_layer {
+            match upper_verdict(
+                "wall_spring",
+                "wall-layer spring",
+                c.wall_spring,
+                m.wall_spring,
+                "a smaller cells.wall_spring (the wall layers then trail their anchors further)",
+            ) {
+                Some(v) => verdicts.push(v),
+                None => unmapped.push(format!("wall_spring = {}", sig(c.wall_spring))),
+            }
+        }
+        if let Some(l) = m.edge_max.filter(|l| l.unstable.is_some()) {
+            verdicts.push(Verdict {
+                name: "mesh_edge",
+                value: edge,
+                limit: format!("ℓ ≤ {} spacings (measured)", sig(l.stable)),
+                ok: edge <= l.stable,
+                warning: None,
+                way_out: format!(
+                    "a finer mesh: cells.mesh_frequency ≥ {}",
+                    (1.05 * c.radius / l.stable).ceil()
+                ),
+                fit: false,
+            });
+        }
+        if let Some(l) = m.edge_min.filter(|l| l.unstable.is_some()) {
+            verdicts.push(Verdict {
+                name: "mesh_edge_min",
+                value: edge,
+                limit: format!("ℓ ≥ {} spacings (measured)", sig(l.stable)),
+                ok: edge >= l.stable,
+                warning: None,
+                way_out: format!(
+                    "a coarser mesh: cells.mesh_frequency ≤ {}",
+                    (1.05 * c.radius / l.stable).floor()
+                ),
+                fit: false,
+            });
+        }
+    }
+    let (tau_min, way) = match plan.fluid.collision {
+        Collision::Bgk => (
+            tighter_min(TAU_MIN_BGK, m.tau_bgk),
+            "raise fluid.tau, or use fluid.collision = \"trt\" with magic = 0.25",
+        ),
+        Collision::Trt { .. } => (tighter_min(TAU_MIN_TRT, m.tau_trt), "raise fluid.tau"),
+    };
+    verdicts.push(Verdict {
+        name: "tau",
+        value: tau,
+        limit: format!("τ ≥ {tau_min}"),
+        ok: tau >= tau_min,
+        warning: None,
+        way_out: way.into(),
+        fit: false,
+    });
+    // The measured wall-speed bound (data/stability.toml) is the membrane folding at high
+    // Ca, not the fluid: the fluid's limit stays the textbook one.
+    let wall_max = WALL_SPEED_MAX;
+    verdicts.push(Verdict {
+        name: "wall_mach",
+        value: u,
+        limit: format!("U ≤ {wall_max} (Ma ≤ {:.2})", units::mach(wall_max)),
+        ok: u <= wall_max,
+        warning: (u > WALL_SPEED_ACCURATE).then(|| {
+            format!("U = {} > {WALL_SPEED_ACCURATE}: compressibility error ~ Ma² = {:.1e}; for accuracy lower the wall speed and raise τ at the same Ca", sig(u), ma * ma)
+        }),
+        way_out: "lower flow.wall_speed (at a fixed shear rate: a smaller box or more steps)".into(),
+        fit: false,
+    });
+    (row, verdicts, unmapped)
+}
