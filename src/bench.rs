@@ -593,3 +593,140 @@ pub fn membrane(
         fluid_mlups: f.mlups,
     }
 }
+
+impl std::fmt::Display for MembraneVsFluid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self;
+        let m = &r.membrane;
+        writeln!(
+            f,
+            "membrane forces of {} cells x {} vertices (Skalak + bending + area + volume)",
+            m.cells, m.vertices_per_cell
+        )?;
+        writeln!(
+            f,
+            "  1 thread : {:8.2} ms per evaluation, {:.3e} vertex forces/s",
+            m.ms_per_eval_1t, m.vertex_forces_per_s_1t
+        )?;
+        writeln!(
+            f,
+            "  {} threads: {:8.2} ms per evaluation, {:.3e} vertex forces/s",
+            m.threads, m.ms_per_eval, m.vertex_forces_per_s
+        )?;
+        let t = &m.terms_us_per_cell;
+        writeln!(
+            f,"  us per cell, 1 thread: batch {:.2}; one cell alone {:.2} = Skalak {:.2}, bending {:.2}, area+volume {:.2} each alone", m.us_per_cell_1t, t.all, t.skalak, t.bending, t.area_volume)?;
+        writeln!(
+            f,
+            "  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS); membrane / fluid from the two medians {:.2}",
+            r.fluid_ms_per_step, r.fluid_mlups, m.ms_per_eval / r.fluid_ms_per_step
+        )?;
+        let (lo, hi) = r
+            .pair_ratios
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        writeln!(
+            f,
+            "  alternated {} times ({} threads): membrane {:.2} ms, fluid step {:.2} ms (medians)",
+            r.pair_ratios.len(),
+            m.threads,
+            r.pair_membrane_ms,
+            r.pair_fluid_ms
+        )?;
+        writeln!(
+            f,
+            "  membrane / fluid = {:.2} (median of the pairs, range {:.2}-{:.2}; goal <= 1)",
+            r.ratio, lo, hi
+        )?;
+        Ok(())
+    }
+}
+
+impl std::fmt::Display for StepBenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self;
+        writeln!(
+            f,
+            "{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure",
+            r.preset, r.size, r.cells, r.vertices, r.threads, r.steps
+        )?;
+        writeln!(f, "  cells: {}", r.placement)?;
+        writeln!(
+            f,
+            "  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})",
+            r.fluid_only_ms_per_step,
+            r.fluid_only_ms_per_step_runs[0],
+            r.fluid_only_ms_per_step_runs[1]
+        )?;
+        writeln!(
+            f,
+            "  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            "kernel",
+            "ms/step",
+            "ratio",
+            "membrane",
+            "contact",
+            "spread",
+            "fluid",
+            "interp",
+            "advect"
+        )?;
+        for k in &r.by_kernel {
+            let s = &k.stages;
+            writeln!(
+                f,
+                "  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}",
+                k.kernel,
+                k.ms_per_step,
+                k.ratio_to_fluid_only,
+                s.membrane,
+                s.contact,
+                s.spread,
+                s.fluid,
+                s.interpolate,
+                s.advect
+            )?;
+        }
+        if let Some(k) = r.by_kernel.first().filter(|_| r.cells > 1) {
+            let rebuilds: u64 = r.by_kernel.iter().map(|k| k.pair_rebuilds).sum();
+            writeln!(
+                f,
+                "  contact: pair list rebuilt {rebuilds} times in {} steps, {} pairs listed",
+                3 * r.steps,
+                k.pairs
+            )?;
+        }
+        let rf = &r.roofline;
+        writeln!(
+            f,"  {}: {:.1} MLUPS, {:.1} with 1 thread; the fluid's limit {:.1} MLUPS ({:.0} B per update at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
+        Ok(())
+    }
+}
+
+impl std::fmt::Display for IbmBenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self;
+        writeln!(
+            f,
+            "{}: box {:?}, {} vertices, {} threads, {} repetitions per figure",
+            r.preset, r.size, r.vertices, r.threads, r.steps
+        )?;
+        writeln!(f, "  cells: {}", r.placement)?;
+        writeln!(
+            f,
+            "  {:>6} {:>10} {:>16} {:>12} {:>16}",
+            "kernel", "spread ms", "u(x) in step ms", "interp ms", "Mvertices/s"
+        )?;
+        for k in &r.by_kernel {
+            writeln!(
+                f,
+                "  {:>6} {:>10.2} {:>16.2} {:>12.2} {:>16.1}",
+                k.kernel, k.spread_ms, k.velocity_ms, k.interpolate_ms, k.mvertices_per_s
+            )?;
+        }
+        let rf = &r.roofline;
+        writeln!(
+            f,"  {}: {:.1} MLUPS through spreading, velocity and interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
+        Ok(())
+    }
+}

@@ -340,71 +340,12 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         params = Plan::from_source(&src, &overrides(&common)?)?.fluid;
                     }
                     let r = rheoscope::fluid::bench::bench_lbm(size, threads, &params, steps, 5);
-                    if json {
-                        println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
-                    } else {
-                        println!(
-                            "D3Q19 {} {} on {}x{}x{}",
-                            r.collision, r.precision, size[0], size[1], size[2]
-                        );
-                        println!(
-                            "  {:>10} {:>10} {:>12} {:>12} {:>10}",
-                            "threads", "MLUPS", "bandwidth", "limit", "fraction"
-                        );
-                        println!(
-                            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
-                            1,
-                            r.mlups_1t,
-                            r.bandwidth_gbs_1t,
-                            r.limit_mlups_1t,
-                            100.0 * r.fraction_of_limit_1t
-                        );
-                        println!(
-                            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
-                            r.threads,
-                            r.mlups,
-                            r.bandwidth_gbs,
-                            r.limit_mlups,
-                            100.0 * r.fraction_of_limit
-                        );
-                        println!("  {} bytes per lattice update; effective cores {:.2}; median of {} repetitions of {} steps", r.bytes_per_update, r.effective_cores, r.reps, r.steps_per_rep);
-                    }
+                    print_report(json, &r);
                     Ok(())
                 }
                 BenchWhat::Membrane => {
                     let r = rheoscope::bench::membrane(917, 9, threads, 5);
-                    if json {
-                        println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
-                    } else {
-                        let m = &r.membrane;
-                        println!("membrane forces of {} cells x {} vertices (Skalak + bending + area + volume)", m.cells, m.vertices_per_cell);
-                        println!(
-                            "  1 thread : {:8.2} ms per evaluation, {:.3e} vertex forces/s",
-                            m.ms_per_eval_1t, m.vertex_forces_per_s_1t
-                        );
-                        println!(
-                            "  {} threads: {:8.2} ms per evaluation, {:.3e} vertex forces/s",
-                            m.threads, m.ms_per_eval, m.vertex_forces_per_s
-                        );
-                        let t = &m.terms_us_per_cell;
-                        println!("  us per cell, 1 thread: batch {:.2}; one cell alone {:.2} = Skalak {:.2}, bending {:.2}, area+volume {:.2} each alone", m.us_per_cell_1t, t.all, t.skalak, t.bending, t.area_volume);
-                        println!(
-                            "  fluid step on 100x100x160, same run: {:.2} ms ({:.1} MLUPS); membrane / fluid from the two medians {:.2}",
-                            r.fluid_ms_per_step, r.fluid_mlups, m.ms_per_eval / r.fluid_ms_per_step
-                        );
-                        let (lo, hi) = r
-                            .pair_ratios
-                            .iter()
-                            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-                        println!(
-                            "  alternated {} times ({} threads): membrane {:.2} ms, fluid step {:.2} ms (medians)",
-                            r.pair_ratios.len(), m.threads, r.pair_membrane_ms, r.pair_fluid_ms
-                        );
-                        println!(
-                            "  membrane / fluid = {:.2} (median of the pairs, range {:.2}-{:.2}; goal <= 1)",
-                            r.ratio, lo, hi
-                        );
-                    }
+                    print_report(json, &r);
                     Ok(())
                 }
                 BenchWhat::Step => {
@@ -416,32 +357,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         threads,
                     )
                     .map_err(AppError::BadInput)?;
-                    if json {
-                        println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
-                    } else {
-                        println!(
-                            "{}: box {:?}, {} cells ({} vertices), {} threads, {} steps per figure",
-                            r.preset, r.size, r.cells, r.vertices, r.threads, r.steps
-                        );
-                        println!("  cells: {}", r.placement);
-                        println!(
-                            "  fluid-only step {:.3} ms (runs before and after: {:.3}, {:.3})",
-                            r.fluid_only_ms_per_step,
-                            r.fluid_only_ms_per_step_runs[0],
-                            r.fluid_only_ms_per_step_runs[1]
-                        );
-                        println!("  {:>6} {:>9} {:>7} | ms per stage: {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}", "kernel", "ms/step", "ratio", "membrane", "contact", "spread", "fluid", "interp", "advect");
-                        for k in &r.by_kernel {
-                            let s = &k.stages;
-                            println!("  {:>6} {:>9.2} {:>7.2} | {:>23.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2}", k.kernel, k.ms_per_step, k.ratio_to_fluid_only, s.membrane, s.contact, s.spread, s.fluid, s.interpolate, s.advect);
-                        }
-                        if let Some(k) = r.by_kernel.first().filter(|_| r.cells > 1) {
-                            let rebuilds: u64 = r.by_kernel.iter().map(|k| k.pair_rebuilds).sum();
-                            println!("  contact: pair list rebuilt {rebuilds} times in {} steps, {} pairs listed", 3 * r.steps, k.pairs);
-                        }
-                        let f = &r.roofline;
-                        println!("  {}: {:.1} MLUPS, {:.1} with 1 thread; the fluid's limit {:.1} MLUPS ({:.0} B per update at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
-                    }
+                    print_report(json, &r);
                     Ok(())
                 }
                 BenchWhat::Ibm => {
@@ -453,31 +369,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                         threads,
                     )
                     .map_err(AppError::BadInput)?;
-                    if json {
-                        println!("{}", serde_json::to_string_pretty(&r).expect("JSON"));
-                    } else {
-                        println!(
-                            "{}: box {:?}, {} vertices, {} threads, {} repetitions per figure",
-                            r.preset, r.size, r.vertices, r.threads, r.steps
-                        );
-                        println!("  cells: {}", r.placement);
-                        println!(
-                            "  {:>6} {:>10} {:>16} {:>12} {:>16}",
-                            "kernel", "spread ms", "u(x) in step ms", "interp ms", "Mvertices/s"
-                        );
-                        for k in &r.by_kernel {
-                            println!(
-                                "  {:>6} {:>10.2} {:>16.2} {:>12.2} {:>16.1}",
-                                k.kernel,
-                                k.spread_ms,
-                                k.velocity_ms,
-                                k.interpolate_ms,
-                                k.mvertices_per_s
-                            );
-                        }
-                        let f = &r.roofline;
-                        println!("  {}: {:.1} MLUPS through spreading, velocity and interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, f.limit_mlups, f.bytes_per_update, f.bandwidth_gbs, 100.0 * f.fraction_of_limit, f.effective_cores);
-                    }
+                    print_report(json, &r);
                     Ok(())
                 }
             }
@@ -523,6 +415,15 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             }
             Ok(())
         }
+    }
+}
+
+/// A bench report: one JSON object with `--json`, else its text.
+fn print_report<R: serde::Serialize + std::fmt::Display>(json: bool, r: &R) {
+    if json {
+        println!("{}", serde_json::to_string_pretty(r).expect("JSON"));
+    } else {
+        print!("{r}");
     }
 }
 

@@ -603,22 +603,20 @@ fn tmux_session_pause_change_snapshot_quit() {
         run.display()
     );
     assert!(run.join("timeseries.csv").is_file());
+    // The `s` key must have written a snapshot into the run folder, and said so.
     let snapshots: Vec<_> = std::fs::read_dir(run)
         .unwrap()
         .filter_map(|e| {
             let n = e.unwrap().file_name().to_string_lossy().into_owned();
-            n.starts_with("snapshot-").then_some(n)
+            (n.starts_with("snapshot-") && n.ends_with(".h5")).then_some(n)
         })
         .collect();
-    if snapshots.is_empty() {
-        // Snapshots land with another branch: until then the message line says why not.
-        assert!(
-            snap.contains("error") || snap.contains("cannot"),
-            "no snapshot and no reason:\n{snap}"
-        );
-    } else {
-        assert!(snap.contains("snapshot written"), "{snap}");
-    }
+    assert!(
+        !snapshots.is_empty(),
+        "the s key wrote no snapshot into {}; the pane showed:\n{snap}",
+        run.display()
+    );
+    assert!(snap.contains("snapshot written"), "{snap}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -13,15 +13,9 @@ const SUSPENSION_MIN_RADIUS: f64 = 6.0;
 const PAPER_RADIUS: f64 = 9.0;
 const DENSE_HT: f64 = 0.4;
 
-/// Biconcave cells of r < 6 in a suspension crease and fold where neighbours press. Measured at
-/// Ca = 0.1 up to strain 8 with edges ≈ 1: r = 4 folded at 45 % (strain 3.3 and 4.1) and at 35 %
-/// (strain ≈ 5, both packings with the packer's bending floor); r = 5 at 35 % on one seed of
-/// four; r = 6 finished four seeds of four at 35 % and two of two at 45 %, r = 9 two of two at
-/// 45 %. The dimple of r = 4 is 0.8 spacings thick, under the IB kernel's reach. A warning, not a
-/// refusal: short and dilute runs of coarse cells finish. Over 20 strain units (session 20,
-/// `suspension-ht45`, the paper's moduli, seeds 1–6) r = 6 at 45 % ran for three seeds, folded
-/// for two (strain 4.4 and 10.6) and blew up for one (8.4), so dense scenes below the paper's
-/// r = 9 are warned too.
+/// Biconcave cells of r < 6 crease and fold where neighbours press, and dense scenes of cells
+/// below the paper's r = 9 often stop before 20 strain units: warned, not refused (short and
+/// dilute runs finish). The measurements are in docs/stability.md.
 pub(super) fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict {
     let ok = radius >= SUSPENSION_MIN_RADIUS;
     let dense = hematocrit >= DENSE_HT && radius < PAPER_RADIUS;
@@ -34,11 +28,11 @@ pub(super) fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict
         ok: true,
         warning: if !ok {
             Some(format!(
-                "cell_radius: biconcave cells of r = {radius} in a suspension crease where neighbours press and usually fold within a few strain units (the health check then stops the run); use cells.radius ≥ {SUSPENSION_MIN_RADIUS} with cells.mesh_frequency = radius (edges ≈ 1 spacing)"
+                "cell_radius: cells of r = {radius} fold in a suspension within a few strain units; use cells.radius ≥ {SUSPENSION_MIN_RADIUS} and cells.mesh_frequency = radius (docs/stability.md)"
             ))
         } else if dense {
             Some(format!(
-                "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units: about half such runs fold or blow up first (measured at 45 %, r = 6, the paper's moduli: of six seeds two folded, at strain 4.4 and 10.6, and one blew up, at 8.4); a health check then stops the run and keeps its last good snapshot; the paper's r = {PAPER_RADIUS} was not run that long here",
+                "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units (about half fold or blow up first, and the health check stops them); see docs/stability.md",
                 100.0 * hematocrit
             ))
         } else {

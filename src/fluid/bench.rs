@@ -234,3 +234,40 @@ pub fn bench_lbm(
         mlups_1t_samples: s1,
     }
 }
+
+impl std::fmt::Display for LbmBenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self;
+        writeln!(
+            f,
+            "D3Q19 {} {} on {}x{}x{}",
+            r.collision, r.precision, r.size[0], r.size[1], r.size[2]
+        )?;
+        writeln!(
+            f,
+            "  {:>10} {:>10} {:>12} {:>12} {:>10}",
+            "threads", "MLUPS", "bandwidth", "limit", "fraction"
+        )?;
+        writeln!(
+            f,
+            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
+            1,
+            r.mlups_1t,
+            r.bandwidth_gbs_1t,
+            r.limit_mlups_1t,
+            100.0 * r.fraction_of_limit_1t
+        )?;
+        writeln!(
+            f,
+            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
+            r.threads,
+            r.mlups,
+            r.bandwidth_gbs,
+            r.limit_mlups,
+            100.0 * r.fraction_of_limit
+        )?;
+        writeln!(
+            f,"  {} bytes per lattice update; effective cores {:.2}; median of {} repetitions of {} steps", r.bytes_per_update, r.effective_cores, r.reps, r.steps_per_rep)?;
+        Ok(())
+    }
+}
