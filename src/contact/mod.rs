@@ -1,10 +1,12 @@
 //! Short-range repulsion between membrane vertices and the walls (and, in suspensions,
 //! between vertices of different cells).
 //!
-//! F(d) = κ_rep (1/d² − 1/d_c²) along the separation for d < d_c, zero beyond (PHYSICS.md §4,
+//! F(d) = κ_rep (1/d² − 1/d_c²) along the separation for d < d_c, zero beyond (docs/model.md,
 //! after Feng & Michaelides 2004). The force is the gradient of
 //! E(d) = κ_rep (1/d + d/d_c² − 2/d_c), which vanishes with its slope at d_c.
-//! Vertex–wall repulsion is a test on z and needs no neighbour search.
+//! Vertex–wall repulsion is a test on z and needs no neighbour search. Between cells the
+//! distance is from vertex to vertex, or with `contact.surface` from a vertex to the other
+//! cell's surface ([`surface`]).
 
 pub mod surface;
 

@@ -1,4 +1,4 @@
-//! Dense initial states of many cells (PHYSICS.md §4): wall layers, random placement of
+//! Dense initial states of many cells: wall layers, random placement of
 //! shrunken cells, and growth to full size by overdamped relaxation.
 //!
 //! 1. Wall layers (`cells.wall_layer`): one layer of flat cells (normal along z) just off each
