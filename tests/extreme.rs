@@ -320,3 +320,28 @@ fn hematocrit_70_percent_is_refused() {
         Expect::NotFitted("hematocrit", "at most 67 %"),
     );
 }
+
+/// Settings measured to stop early are warned by `check` (exit 0: short runs finish), with
+/// their cause: r = 6 with wall layers (stopped within 8 strain units at 35 %), and r = 9 at
+/// the paper's 65 % between the wall layers (blew up within 2 strain units), where
+/// vertex–vertex contact is also named. 45 % at r = 9 (which lasts) is not warned.
+#[test]
+fn dense_settings_measured_to_fail_are_warned() {
+    let (c, e) = check_preset(
+        "suspension",
+        &["cells.wall_layer=true", "box.size=[32,32,44]"],
+    );
+    assert_eq!(c, Some(0), "{e}");
+    assert!(e.contains("with wall layers, cells of r = 6"), "{e}");
+    let (c, e) = check_preset("medium-ht65-s", &[]);
+    assert_eq!(c, Some(0), "{e}");
+    assert!(
+        e.contains("between the wall layers, r = 9 suspensions"),
+        "{e}"
+    );
+    assert!(!e.contains("contact.surface"), "{e}");
+    let (_, e) = check_preset("medium-ht65-s", &["contact.surface=false"]);
+    assert!(e.contains("without contact.surface = true"), "{e}");
+    let (_, e) = check_preset("medium-ht45-s", &[]);
+    assert!(!e.contains("warning"), "{e}");
+}

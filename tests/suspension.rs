@@ -477,6 +477,23 @@ fn wall_layer_stress_routes_agree() {
     assert_eq!(s["warnings"], serde_json::json!([]));
 }
 
+/// A live change of the contact reaches the step: after κ_rep = 0 is applied, the next step's
+/// forces differ from those of the unchanged world (the packed cells are in contact).
+#[test]
+fn live_contact_change_takes_effect() {
+    let plan = Plan::load("suspension", &small(&[])).unwrap();
+    let mut changed = World::new(&plan).unwrap();
+    let mut kept = World::new(&plan).unwrap();
+    rheoscope::runner::apply_change(&mut changed, &sets(&[("contact.kappa_rep", "0.0")])).unwrap();
+    assert_eq!(changed.contact.kappa_rep, 0.0);
+    changed.step();
+    kept.step();
+    assert!(
+        changed.cells.unwrap().f != kept.cells.unwrap().f,
+        "the change did not reach the forces"
+    );
+}
+
 /// The same sheared suspension, 150 steps with 1 and with 2 threads, ends bit for bit in the
 /// same state (membrane and contact forces are computed in a fixed order; spreading is serial).
 #[test]

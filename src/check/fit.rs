@@ -208,7 +208,13 @@ pub(super) fn fit_verdicts(
             let vbox = lx * ly * lz;
             let ht = g.free_cells as f64 * g.volume / vbox;
             if g.free_cells > 1 && c.shape == crate::preset::Shape::Rbc {
-                v.push(coarse_suspension_verdict(c.radius, ht));
+                let ht_free = g.free_cells as f64 * g.volume / (lx * ly * free_height.max(1.0));
+                v.push(coarse_suspension_verdict(
+                    c.radius,
+                    ht,
+                    c.wall_layer.then_some(ht_free),
+                    plan.contact_surface,
+                ));
             }
             v.push(fit_verdict(
                 "hematocrit",

@@ -13,12 +13,47 @@ const SUSPENSION_MIN_RADIUS: f64 = 6.0;
 const PAPER_RADIUS: f64 = 9.0;
 const DENSE_HT: f64 = 0.4;
 
-/// Biconcave cells of r < 6 crease and fold where neighbours press, and dense scenes of cells
-/// below the paper's r = 9 often stop before 20 strain units: warned, not refused (short and
-/// dilute runs finish). The measurements are in docs/stability.md.
-pub(super) fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict {
+/// Haematocrit between the wall layers from which r = 9 suspensions were measured to stop
+/// within two strain units (the paper's 55 and 65 % settings).
+const PAPER_DENSE_HT: f64 = 0.58;
+
+/// Settings of dense suspensions measured to stop before 20 strain units: biconcave cells of
+/// r < 6 crease and fold where neighbours press; cells below the paper's r = 9 often stop at
+/// ≥ 40 %, and with wall layers at 35 % already; r = 9 with wall layers stops within two strain
+/// units at the paper's 55–65 % (between the layers), and vertex–vertex contact leaves
+/// membranes passing through each other there. Warned, not refused: short runs finish. The
+/// measurements are in docs/stability.md. `ht_between` is the free cells' haematocrit between
+/// the wall layers (None without them).
+pub(super) fn coarse_suspension_verdict(
+    radius: f64,
+    hematocrit: f64,
+    ht_between: Option<f64>,
+    surface: bool,
+) -> Verdict {
     let ok = radius >= SUSPENSION_MIN_RADIUS;
     let dense = hematocrit >= DENSE_HT && radius < PAPER_RADIUS;
+    let walls_small = ht_between.is_some_and(|h| h >= 0.3) && radius < PAPER_RADIUS;
+    let walls_dense = ht_between.filter(|&h| h >= PAPER_DENSE_HT);
+    let warning = if !ok {
+        Some(format!(
+            "cell_radius: cells of r = {radius} fold in a suspension within a few strain units; use cells.radius ≥ {SUSPENSION_MIN_RADIUS} and cells.mesh_frequency = radius (docs/stability.md)"
+        ))
+    } else if walls_small {
+        Some(format!(
+            "cell_radius: with wall layers, cells of r = {radius} were measured to stop within 8 strain units (fold or blow-up); use r = 9 (docs/stability.md)"
+        ))
+    } else if dense {
+        Some(format!(
+            "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units (about half fold or blow up first, and the health check stops them); see docs/stability.md",
+            100.0 * hematocrit
+        ))
+    } else {
+        walls_dense.map(|h| format!(
+            "hematocrit: at {:.0} % between the wall layers, r = 9 suspensions were measured to blow up within 2 strain units{} (docs/stability.md)",
+            100.0 * h,
+            if surface { "" } else { ", and without contact.surface = true membranes pass through each other" }
+        ))
+    };
     Verdict {
         name: "cell_radius",
         value: radius,
@@ -26,18 +61,7 @@ pub(super) fn coarse_suspension_verdict(radius: f64, hematocrit: f64) -> Verdict
             "r ≥ {SUSPENSION_MIN_RADIUS} for biconcave cells in a suspension (warned, not refused)"
         ),
         ok: true,
-        warning: if !ok {
-            Some(format!(
-                "cell_radius: cells of r = {radius} fold in a suspension within a few strain units; use cells.radius ≥ {SUSPENSION_MIN_RADIUS} and cells.mesh_frequency = radius (docs/stability.md)"
-            ))
-        } else if dense {
-            Some(format!(
-                "cell_radius: at {:.0} % cells of r = {radius} may not last 20 strain units (about half fold or blow up first, and the health check stops them); see docs/stability.md",
-                100.0 * hematocrit
-            ))
-        } else {
-            None
-        },
+        warning,
         way_out: String::new(),
         fit: false,
     }

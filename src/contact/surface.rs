@@ -125,6 +125,9 @@ pub fn closest_weights(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
     [1.0 - v - w, v, w]
 }
 
+/// A closest-point candidate: squared distance, corners, their weights, the point.
+type Closest = (f64, [u32; 3], [f64; 3], [f64; 3]);
+
 /// One vertex–surface contact: the force on the vertex and where its reaction goes.
 #[derive(Clone, Copy, Debug)]
 struct Contact {
@@ -196,7 +199,8 @@ pub fn forces(
                         continue;
                     }
                     let base = cell * nv;
-                    let mut best: Option<(f64, [u32; 3], [f64; 3], [f64; 3])> = None;
+                    // (squared distance, corners, weights, closest point from the vertex)
+                    let mut best: Option<Closest> = None;
                     for &(_, w) in near.iter().filter(|n| n.1 != usize::MAX) {
                         for &t in rings.ring(w - base) {
                             let tri = rings.triangles[t as usize];
@@ -267,8 +271,8 @@ pub fn forces(
     let mut touched = vec![false; n];
     for (v, c) in &contacts {
         let o = &mut own[*v as usize];
-        for d in 0..3 {
-            o[d] += c.force[d];
+        for (od, cd) in o.iter_mut().zip(&c.force) {
+            *od += cd;
         }
         touched[*v as usize] = true;
     }

@@ -265,6 +265,8 @@ impl World {
                 f.set_tau(new.fluid.tau);
             }
         }
+        // The pair list follows a new range by itself (it rebuilds for another range).
+        self.contact = new.contact();
         let what: Vec<String> = changes
             .iter()
             .map(|c| format!("{} = {}", c.key, c.value))
