@@ -221,7 +221,7 @@ pub struct Outcome {
     pub reason: StopReason,
     /// Wall-clock seconds spent stepping.
     pub wall_seconds: f64,
-    /// Steps done in this session (excludes steps before a resume).
+    /// Steps done by this process (excludes the steps before a resume).
     pub steps_run: u64,
     /// The health check that stopped the run, if one did.
     pub health: Option<String>,

@@ -767,9 +767,9 @@ mod tests {
         );
     }
 
-    /// A suspension value is stable only if no seed blew up, and a fold counts neither way (the
-    /// session-20 runs over 20 strain units: κ_α = 1 folded for seed 1 and ran for seeds 2 and 3;
-    /// 1.25 folded for seed 1, ran for seed 2 and blew up for seed 3), so the boundary is
+    /// A suspension value is stable only if no seed blew up, and a fold counts neither way (as
+    /// in the measured runs over 20 strain units: κ_α = 1 folded for seed 1 and ran for seeds 2
+    /// and 3; 1.25 folded for seed 1, ran for seed 2 and blew up for seed 3), so the boundary is
     /// 1 / 1.25 and `check` reads it back; had seed 3 folded too, 1.25 would be the bound.
     #[test]
     fn suspension_bound_ignores_folds_and_needs_every_seed() {
