@@ -477,21 +477,36 @@ fn wall_layer_stress_routes_agree() {
     assert_eq!(s["warnings"], serde_json::json!([]));
 }
 
-/// A live change of the contact reaches the step: after κ_rep = 0 is applied, the next step's
-/// forces differ from those of the unchanged world (the packed cells are in contact).
+/// Every live change reaches the step: after each change is applied, the next step's state
+/// differs from that of the unchanged world (the packed cells are in contact, so κ_rep acts;
+/// the kernel moves the velocity the vertices read; the wall spring pulls the wall layers once they trail their anchors).
+/// What a running world cannot take (the storage precision) is refused, not ignored.
 #[test]
-fn live_contact_change_takes_effect() {
-    let plan = Plan::load("suspension", &small(&[])).unwrap();
-    let mut changed = World::new(&plan).unwrap();
+fn live_changes_take_effect() {
+    let plan = Plan::load("suspension", &small(&[("cells.wall_layer", "true")])).unwrap();
+    let steps = |w: &mut World| (0..3).for_each(|_| w.step());
     let mut kept = World::new(&plan).unwrap();
-    rheoscope::runner::apply_change(&mut changed, &sets(&[("contact.kappa_rep", "0.0")])).unwrap();
-    assert_eq!(changed.contact.kappa_rep, 0.0);
-    changed.step();
-    kept.step();
-    assert!(
-        changed.cells.unwrap().f != kept.cells.unwrap().f,
-        "the change did not reach the forces"
-    );
+    steps(&mut kept);
+    let kept = kept.cells.unwrap();
+    for (key, value) in [
+        ("contact.kappa_rep", "0.0"),
+        ("coupling.kernel", "\"phi3\""),
+        ("cells.wall_spring", "0.3"),
+        ("fluid.collision", "\"trt\""),
+    ] {
+        let mut changed = World::new(&plan).unwrap();
+        rheoscope::runner::apply_change(&mut changed, &sets(&[(key, value)])).unwrap();
+        steps(&mut changed);
+        let c = changed.cells.unwrap();
+        assert!(
+            c.f != kept.f || c.x != kept.x,
+            "{key} = {value} did not reach the step"
+        );
+    }
+    let mut w = World::new(&plan).unwrap();
+    let err = rheoscope::runner::apply_change(&mut w, &sets(&[("fluid.precision", "\"f32\"")]))
+        .unwrap_err();
+    assert!(err.contains("precision"), "{err}");
 }
 
 /// The same sheared suspension, 150 steps with 1 and with 2 threads, ends bit for bit in the

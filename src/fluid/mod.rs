@@ -374,6 +374,17 @@ impl Fluid {
         self.params = p;
     }
 
+    /// Change the collision operator from the next step on.
+    ///
+    /// # Panics
+    /// If a TRT magic parameter is not positive.
+    pub fn set_collision(&mut self, collision: Collision) {
+        let mut p = self.params;
+        p.collision = collision;
+        check_params(&p);
+        self.params = p;
+    }
+
     /// Set the uniform body force density from the next step on.
     pub fn set_body_force(&mut self, f: [f64; 3]) {
         self.params.body_force = f;

@@ -226,6 +226,10 @@ impl World {
             text: self.plan.table.clone(),
         };
         let new = Plan::from_source(&src, changes).map_err(|e| e.to_string())?;
+        let (a, b) = (&self.plan.fluid, &new.fluid);
+        if a.precision != b.precision || a.body_force != b.body_force {
+            return Err("the fluid's storage precision and body force cannot change during a run; restart with the new preset".into());
+        }
         if new.box_size != self.plan.box_size || new.cells.is_some() != self.plan.cells.is_some() {
             return Err(
                 "the box and the cells cannot change during a run; restart with the new preset"
@@ -250,21 +254,26 @@ impl World {
         Ok(new)
     }
 
-    /// Takes on a plan from [`World::changed_plan`] at the step boundary (new moduli, wall
-    /// speed, τ); returns a description of `changes`.
+    /// Takes on a plan from [`World::changed_plan`] at the step boundary (moduli, wall spring,
+    /// wall speed, τ, collision, contact, kernel); returns a description of `changes`.
     pub fn adopt(&mut self, new: Plan, changes: &[Override]) -> String {
         if let (Some(cells), Some(c)) = (self.cells.as_mut(), new.cells.as_ref()) {
             let params = cells::membrane_params(c);
             if params != *cells.model.params() {
                 cells.model = crate::membrane::CellModel::new(&cells.reference, params);
             }
+            cells.wall_spring = c.wall_spring;
         }
         if let Some(f) = self.fluid.as_mut() {
             f.set_wall_speed(new.wall_speed());
             if new.fluid.tau != self.plan.fluid.tau {
                 f.set_tau(new.fluid.tau);
             }
+            if new.fluid.collision != self.plan.fluid.collision {
+                f.set_collision(new.fluid.collision);
+            }
         }
+        self.kernel = Kernel::from_points(new.kernel);
         // The pair list follows a new range by itself (it rebuilds for another range).
         self.contact = new.contact();
         let what: Vec<String> = changes
