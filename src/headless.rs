@@ -358,7 +358,8 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
 }
 
 /// A stretching scene: no time stepping, a ladder of static equilibria. Always returns an
-/// error value: `Done` when it went well (the caller has nothing more to do).
+/// error value: `Done` when it went well (the caller has nothing more to do), `Unstable`
+/// (exit 4, results written) when a force did not converge.
 fn run_stretch(plan: &Plan, req: &RunRequest) -> AppError {
     let res = (|| -> Result<PathBuf, AppError> {
         let dir = io::run_dir(req.out.as_deref(), &plan.name)?;
@@ -396,6 +397,19 @@ fn run_stretch(plan: &Plan, req: &RunRequest) -> AppError {
                     .for_each(|f| eprintln!("wrote {}", f.display())),
                 Err(e) => eprintln!("warning: no plot: {e}"),
             }
+        }
+        let open: Vec<String> = r
+            .points
+            .iter()
+            .filter(|s| !s.converged)
+            .map(|s| format!("{} pN (residual {:.1e})", s.force_pn, s.residual))
+            .collect();
+        if !open.is_empty() {
+            return Err(AppError::Unstable(format!(
+                "stretching did not reach the tolerance within the iteration limit at {}; its shapes there are not equilibria (results in {}): loosen stretch.tolerance or use fewer, smaller force steps",
+                open.join(", "),
+                dir.display()
+            )));
         }
         Ok(dir)
     })();

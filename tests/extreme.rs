@@ -323,8 +323,9 @@ fn hematocrit_70_percent_is_refused() {
 
 /// Settings measured to stop early are warned by `check` (exit 0: short runs finish), with
 /// their cause: r = 6 with wall layers (stopped within 8 strain units at 35 %), and r = 9 at
-/// the paper's 65 % between the wall layers (blew up within 2 strain units), where
-/// vertex–vertex contact is also named. 45 % at r = 9 (which lasts) is not warned.
+/// the paper's 65 % between the wall layers (stopped within 2.5 strain units), naming each
+/// remedy the plan leaves out (φ3, the collapse barrier, vertex–surface contact) and saying so
+/// when it uses them all. 45 % at r = 9 (which lasts) is not warned.
 #[test]
 fn dense_settings_measured_to_fail_are_warned() {
     let (c, e) = check_preset(
@@ -333,15 +334,69 @@ fn dense_settings_measured_to_fail_are_warned() {
     );
     assert_eq!(c, Some(0), "{e}");
     assert!(e.contains("with wall layers, cells of r = 6"), "{e}");
+    let stop = "between the wall layers, r = 9 suspensions were measured to stop";
     let (c, e) = check_preset("medium-ht65-s", &[]);
     assert_eq!(c, Some(0), "{e}");
+    assert!(e.contains(stop) && e.contains("no setting tried"), "{e}");
+    let (_, e) = check_preset("medium-ht65-s", &["coupling.kernel=\"phi2\""]);
     assert!(
-        e.contains("between the wall layers, r = 9 suspensions"),
+        e.contains(stop) && e.contains("coupling.kernel = \"phi3\""),
         "{e}"
     );
-    assert!(!e.contains("contact.surface"), "{e}");
+    assert!(
+        !e.contains("contact.surface") && !e.contains("area_barrier"),
+        "{e}"
+    );
     let (_, e) = check_preset("medium-ht65-s", &["contact.surface=false"]);
-    assert!(e.contains("without contact.surface = true"), "{e}");
+    assert!(e.contains("contact.surface = true"), "{e}");
+    let (_, e) = check_preset("medium-ht65-s", &["cells.area_barrier=0"]);
+    assert!(e.contains("cells.area_barrier = 0.05"), "{e}");
     let (_, e) = check_preset("medium-ht45-s", &[]);
     assert!(!e.contains("warning"), "{e}");
+}
+
+/// `run single-cell --force --steps 600` with `sets`: its exit code and stderr.
+fn forced(name: &str, sets: &[&str]) -> (Option<i32>, String) {
+    let dir = out_dir(name);
+    let mut cmd = Command::cargo_bin("rheoscope").expect("binary built");
+    cmd.args(["run", "single-cell", "--quiet", "--force", "--steps", "600"]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let out = cmd.arg("--out").arg(&dir).output().expect("runs");
+    let _ = std::fs::remove_dir_all(&dir);
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The explicit limit of the local dilation mode is set by how hard the lattice answers a force
+/// within one step, which the kernel sets and the viscosity does not: on the r = 4 cell φ2
+/// holds κ_α = 6 and blows up at 7 whether τ is 1 or 3 (2.5× the viscosity), while φ3 holds 8
+/// (unstable at 10) and φ4 16 (unstable at 24). Each value sits one measured step inside or
+/// outside its limit, so a change of the coupling or the membrane forces that moves a limit by
+/// a step shows here.
+#[test]
+fn kappa_alpha_limit_is_the_kernels_not_the_viscositys() {
+    for (kernel, ka, tau, stable) in [
+        ("phi2", "6", "1.0", true),
+        ("phi2", "7", "1.0", false),
+        ("phi2", "7", "3.0", false),
+        ("phi3", "8", "1.0", true),
+        ("phi4", "16", "1.0", true),
+    ] {
+        let sets = [
+            format!("coupling.kernel=\"{kernel}\""),
+            format!("cells.kappa_alpha={ka}"),
+            format!("fluid.tau={tau}"),
+        ];
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        let (code, err) = forced(&format!("ka-{kernel}-{ka}-{tau}"), &sets);
+        let want = if stable { Some(0) } else { Some(4) };
+        assert_eq!(code, want, "{kernel} κ_α = {ka} τ = {tau}:\n{err}");
+        if !stable {
+            assert!(err.contains("health check `vertex_speed`"), "{err}");
+        }
+    }
 }

@@ -14,6 +14,7 @@ fn zero_params() -> MembraneParams {
         shear_law: ShearLaw::Skalak,
         kappa_s: 0.0,
         kappa_alpha: 0.0,
+        area_barrier: 0.0,
         kappa_b: 0.0,
         kappa_a: 0.0,
         kappa_v: 0.0,
@@ -281,6 +282,81 @@ fn forces_are_minus_energy_gradient() {
             println!("{name} amp {amp}: max relative FD error {err:.2e}");
             assert!(err < 1e-6, "{name}: {err}");
         }
+    }
+}
+
+#[test]
+fn area_barrier_forces_are_minus_its_energy_gradient() {
+    // Setup: a sphere mesh (n = 3) as the reference of a shape squeezed to [1.2, 0.8, 0.25], so
+    // that triangles span area ratios from below 0.3 to above the barrier's onset 1/√3 (both
+    // branches and the switch between them are crossed), Skalak with the barrier. Reference and
+    // tolerance as in `forces_are_minus_energy_gradient`.
+    let reference = Mesh::sphere(1.0, 3);
+    let mut x: Vec<[f64; 3]> = reference
+        .positions
+        .iter()
+        .map(|p| [1.2 * p[0], 0.8 * p[1], 0.25 * p[2]])
+        .collect();
+    perturb_positions(&mut x, 0.03, 11);
+    let ratios: Vec<f64> = reference
+        .triangles
+        .iter()
+        .map(|t| {
+            let t = [t[0] as usize, t[1] as usize, t[2] as usize];
+            let a = |y: &[[f64; 3]]| geometry::area(y, &[[0, 1, 2]]);
+            a(&t.map(|i| x[i])) / a(&t.map(|i| reference.positions[i]))
+        })
+        .collect();
+    let lo = ratios.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = ratios.iter().cloned().fold(0.0, f64::max);
+    assert!(lo < 0.3 && hi > 0.6, "area ratios {lo}..{hi}");
+    let p = MembraneParams {
+        kappa_s: 0.02,
+        kappa_alpha: 1.0,
+        area_barrier: 0.5,
+        ..zero_params()
+    };
+    let model = CellModel::new(&reference, p);
+    let err = fd_error(&model, &x, 1e-5);
+    assert!(err < 1e-6, "barrier: {err}");
+}
+
+#[test]
+fn area_barrier_makes_the_resistance_to_compression_grow() {
+    // Setup: one triangle compressed equibiaxially to area ratio a (λ = √a), pure dilation law
+    // (κ_S = 0, κ_α = 1). Reference: the Skalak resistance −∂w/∂a = κ_α a(1 − a²)/3 peaks at
+    // a = 1/√3 and falls to 0 at a = 0, so a triangle pressed past the peak collapses; with
+    // κ_c = 0.02 κ_α (above the 0.018 κ_α the onset's doc derives) it grows at every a.
+    // Central differences of w in a (step 1e-4; a smooth w, so truncation ~1e-8): a strict
+    // comparison between points 0.02 apart is far above that.
+    let law = |kc: f64| SkalakParams {
+        kappa_s: 0.0,
+        kappa_alpha: 1.0,
+        area_barrier: kc,
+    };
+    let resistance = |kc: f64, a: f64| {
+        let w = |a: f64| stretched_triangle_energy(&law(kc), a.sqrt(), a.sqrt(), [0.0; 3]);
+        -(w(a + 1e-4) - w(a - 1e-4)) / 2e-4
+    };
+    let grid: Vec<f64> = (5..=49).map(|k| 0.02 * k as f64).collect();
+    let falls = grid
+        .windows(2)
+        .any(|w| resistance(0.0, w[0]) < resistance(0.0, w[1]));
+    assert!(
+        falls,
+        "the bare Skalak law should lose resistance below 1/√3"
+    );
+    for w in grid.windows(2) {
+        let (lo, hi) = (resistance(0.02, w[0]), resistance(0.02, w[1]));
+        assert!(lo > hi, "a = {}: {lo} ≤ {hi} at a = {}", w[0], w[1]);
+    }
+    // Above the onset the barrier is exactly absent: the paper's law, bit for bit.
+    for a in [0.6f64, 0.9, 1.0, 1.2] {
+        let l = a.sqrt();
+        assert_eq!(
+            stretched_triangle_energy(&law(0.0), l, l, [0.0; 3]),
+            stretched_triangle_energy(&law(0.3), l, l, [0.0; 3])
+        );
     }
 }
 
@@ -553,6 +629,7 @@ fn energy_densities_match_closed_forms() {
     let sk = SkalakParams {
         kappa_s: 0.7,
         kappa_alpha: 3.0,
+        area_barrier: 0.0,
     };
     let nh = NeoHookeanParams { kappa_s: 0.7 };
     for (l1, l2) in [(1.3, 1.0), (0.8, 1.0), (1.2, 1.2), (0.9, 0.9), (1.5, 0.7)] {
@@ -593,6 +670,7 @@ fn small_strain_shear_modulus_is_kappa_s_over_3() {
                     &SkalakParams {
                         kappa_s: ks,
                         kappa_alpha: 5.0,
+                        area_barrier: 0.0,
                     },
                     r,
                     e1,

@@ -1,7 +1,7 @@
 //! Fitting verdicts: do the cells of a plan fit its box (the packer's rules of
 //! `scene::placement`, room between the walls and beside the periodic images)?
 
-use super::limits::coarse_suspension_verdict;
+use super::limits::{coarse_suspension_verdict, DenseNumerics};
 use super::report::sig;
 use super::Verdict;
 use crate::preset::Plan;
@@ -213,7 +213,11 @@ pub(super) fn fit_verdicts(
                     c.radius,
                     ht,
                     c.wall_layer.then_some(ht_free),
-                    plan.contact_surface,
+                    DenseNumerics {
+                        surface: plan.contact_surface,
+                        kernel: plan.kernel,
+                        area_barrier: c.area_barrier,
+                    },
                 ));
             }
             v.push(fit_verdict(

@@ -14,21 +14,34 @@ const PAPER_RADIUS: f64 = 9.0;
 const DENSE_HT: f64 = 0.4;
 
 /// Haematocrit between the wall layers from which r = 9 suspensions were measured to stop
-/// within two strain units (the paper's 55 and 65 % settings).
+/// within 2.5 strain units (the paper's 55 and 65 % settings).
 const PAPER_DENSE_HT: f64 = 0.58;
+
+/// The numerical remedies of a dense suspension a plan uses (see [`coarse_suspension_verdict`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct DenseNumerics {
+    /// Vertex–surface contact.
+    pub surface: bool,
+    /// IB kernel support (2, 3, 4).
+    pub kernel: u8,
+    /// The collapse barrier's modulus.
+    pub area_barrier: f64,
+}
 
 /// Settings of dense suspensions measured to stop before 20 strain units: biconcave cells of
 /// r < 6 crease and fold where neighbours press; cells below the paper's r = 9 often stop at
 /// ≥ 40 %, and with wall layers at 35 % already; r = 9 with wall layers stops within two strain
-/// units at the paper's 55–65 % (between the layers), and vertex–vertex contact leaves
-/// membranes passing through each other there. Warned, not refused: short runs finish. The
-/// measurements are in docs/stability.md. `ht_between` is the free cells' haematocrit between
-/// the wall layers (None without them).
+/// units at the paper's 55–65 % (between the layers): with φ2 a stiff mode of a vertex on a
+/// node blows up, with φ3 a triangle pressed past 1/√3 of its area collapses, and with the
+/// collapse barrier too a crease folds over; vertex–vertex contact leaves membranes passing
+/// through each other there. Warned, not refused: short runs finish. The measurements are in
+/// docs/stability.md. `ht_between` is the free cells' haematocrit between the wall layers (None
+/// without them); `numerics` says which of the remedies the plan uses.
 pub(super) fn coarse_suspension_verdict(
     radius: f64,
     hematocrit: f64,
     ht_between: Option<f64>,
-    surface: bool,
+    numerics: DenseNumerics,
 ) -> Verdict {
     let ok = radius >= SUSPENSION_MIN_RADIUS;
     let dense = hematocrit >= DENSE_HT && radius < PAPER_RADIUS;
@@ -48,11 +61,27 @@ pub(super) fn coarse_suspension_verdict(
             100.0 * hematocrit
         ))
     } else {
-        walls_dense.map(|h| format!(
-            "hematocrit: at {:.0} % between the wall layers, r = 9 suspensions were measured to blow up within 2 strain units{} (docs/stability.md)",
-            100.0 * h,
-            if surface { "" } else { ", and without contact.surface = true membranes pass through each other" }
-        ))
+        walls_dense.map(|h| {
+            let n = numerics;
+            let ways: Vec<&str> = [
+                (n.kernel < 3, "coupling.kernel = \"phi3\" (φ2 blew up at strain 1.3)"),
+                (n.area_barrier <= 0.0, "cells.area_barrier = 0.05 (without it a triangle collapsed at 2.3)"),
+                (!n.surface, "contact.surface = true (without it membranes pass through each other)"),
+            ]
+            .iter()
+            .filter(|w| w.0)
+            .map(|w| w.1)
+            .collect();
+            let advice = if ways.is_empty() {
+                "no setting tried lasts 20 strain units there yet".to_string()
+            } else {
+                format!("use {}", ways.join(" and "))
+            };
+            format!(
+                "hematocrit: at {:.0} % between the wall layers, r = 9 suspensions were measured to stop within 2.5 strain units; {advice} (docs/stability.md)",
+                100.0 * h
+            )
+        })
     };
     Verdict {
         name: "cell_radius",

@@ -687,6 +687,28 @@ mod tests {
         }
     }
 
+    /// A vertex's own share of the force it spreads, Σ φ² over its stencil, sets how hard the
+    /// lattice answers a force in one step (the explicit limit of stiff membrane modes). φ3 and
+    /// φ4 satisfy Peskin's condition Σ φ² = const (1/2 and 3/8 per direction: the answer does
+    /// not depend on where the vertex sits); φ2's runs from 1/2 between nodes to 1 on a node.
+    #[test]
+    fn self_weight_per_direction() {
+        let sq = |k: Kernel, x: f64| (0..8).map(|i| k.phi(x - (i as f64 + 0.5)).powi(2)).sum();
+        for t in 0..=40 {
+            let x = 3.5 + t as f64 / 40.0;
+            let s2: f64 = sq(Kernel::Phi2, x);
+            let d = x - 3.5;
+            assert!(
+                (s2 - (d * d + (1.0 - d) * (1.0 - d))).abs() < 1e-14,
+                "φ2 at {x}: {s2}"
+            );
+            let s3: f64 = sq(Kernel::Phi3, x);
+            assert!((s3 - 0.5).abs() < 1e-14, "φ3 at {x}: {s3}");
+            let s4: f64 = sq(Kernel::Phi4, x);
+            assert!((s4 - 0.375).abs() < 1e-14, "φ4 at {x}: {s4}");
+        }
+    }
+
     /// A linear velocity field u = (a + b z, c y, 0) interpolates exactly away from the walls,
     /// for every kernel, also across the periodic x boundary (round-off tolerance).
     #[test]

@@ -20,6 +20,8 @@ pub trait Real:
     fn fma(a: Self, b: Self, c: Self) -> Self;
     /// Square root.
     fn sqrt(self) -> Self;
+    /// The larger of the two (`f64::max`).
+    fn max(self, o: Self) -> Self;
 }
 
 impl Real for f64 {
@@ -34,6 +36,10 @@ impl Real for f64 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        f64::max(self, o)
     }
 }
 
@@ -98,6 +104,10 @@ impl Real for V4 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         self.map(f64::sqrt)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        V4::from_fn(|k| self.0[k].max(o.0[k]))
     }
 }
 

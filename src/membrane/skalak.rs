@@ -18,13 +18,26 @@ pub struct SkalakParams {
     /// Dilation modulus κ_α (energy per area, units as κ_S). Default 1. Penalises local area
     /// change through I2.
     pub kappa_alpha: f64,
+    /// Modulus κ_c of the barrier against local area collapse (energy per area). Default 0,
+    /// the paper's law. See [`AREA_BARRIER_ONSET`].
+    #[serde(default)]
+    pub area_barrier: f64,
 }
+
+/// Area ratio a = A/A0 below which the collapse barrier acts: 1/√3, where the Skalak law's own
+/// resistance to compression, ∂w/∂a = κ_α a(a² − 1)/3 (at κ_S = 0), is largest and beyond which
+/// it falls to zero at a = 0, so a triangle pressed past it collapses with nothing to stop it.
+/// The barrier adds κ_c (a_c − a)²/a per reference area for a < a_c (nothing above), whose
+/// resistance κ_c (a_c²/a² − 1) grows without bound; κ_c ≥ 0.018 κ_α makes the sum's resistance
+/// grow monotonically under compression.
+pub const AREA_BARRIER_ONSET: f64 = 0.577_350_269_189_625_8;
 
 impl Default for SkalakParams {
     fn default() -> Self {
         SkalakParams {
             kappa_s: 0.02,
             kappa_alpha: 1.0,
+            area_barrier: 0.0,
         }
     }
 }
@@ -45,6 +58,17 @@ impl StrainEnergy for SkalakParams {
         let w = c(ks / 12.0) * (i1 * i1 + c(2.0) * i1 - c(2.0) * i2) + c(ka / 12.0) * i2 * i2;
         // Constant quotients first: a division per triangle bounded the force sweep.
         let (k6, a6) = (c(ks / 6.0), c(ka / 6.0));
-        (w, k6 * (i1 + c(1.0)), a6 * i2 - k6)
+        let (w1, w2) = (k6 * (i1 + c(1.0)), a6 * i2 - k6);
+        if self.area_barrier == 0.0 {
+            return (w, w1, w2);
+        }
+        // a = √(1 + I2); d = (a_c − a)⁺; w_c = κ_c d²/a, ∂w_c/∂I2 = −κ_c d (a_c + a)/(2a³).
+        let ac = c(AREA_BARRIER_ONSET);
+        let a = (c(1.0) + i2).max(c(1e-12)).sqrt();
+        let d = (ac - a).max(c(0.0));
+        let kc = c(self.area_barrier);
+        let wc = kc * d * d / a;
+        let w2c = c(-0.5 * self.area_barrier) * d * (ac + a) / (a * a * a);
+        (w + wc, w1, w2 + w2c)
     }
 }

@@ -75,6 +75,9 @@ pub struct CellsPlan {
     pub kappa_s: f64,
     /// Dilation modulus κ_α. Default 1.
     pub kappa_alpha: f64,
+    /// Barrier against local area collapse (Skalak only). Default 0 (the paper's law).
+    #[serde(default)]
+    pub area_barrier: f64,
     /// Bending modulus κ_B. Default 0.004.
     pub kappa_b: f64,
     /// Global area penalty κ_A. Default 1.

@@ -592,6 +592,7 @@ impl Validator {
         };
         let kappa_s = q("kappa_s", Dim::TENSION, 0.02, self);
         let kappa_alpha = q("kappa_alpha", Dim::TENSION, 1.0, self);
+        let area_barrier = q("area_barrier", Dim::TENSION, 0.0, self);
         let kappa_b = q("kappa_b", Dim::ENERGY, 0.004, self);
         let kappa_a = q("kappa_a", Dim::TENSION, 1.0, self);
         let kappa_v = q("kappa_v", Dim::PRESSURE, 1.0, self);
@@ -599,6 +600,7 @@ impl Validator {
         for (k, v) in [
             ("kappa_s", kappa_s),
             ("kappa_alpha", kappa_alpha),
+            ("area_barrier", area_barrier),
             ("kappa_b", kappa_b),
             ("kappa_a", kappa_a),
             ("kappa_v", kappa_v),
@@ -646,6 +648,7 @@ impl Validator {
             shear_law,
             kappa_s,
             kappa_alpha,
+            area_barrier,
             kappa_b,
             kappa_a,
             kappa_v,

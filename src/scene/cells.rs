@@ -69,6 +69,7 @@ pub fn membrane_params(c: &CellsPlan) -> MembraneParams {
         },
         kappa_s: c.kappa_s,
         kappa_alpha: c.kappa_alpha,
+        area_barrier: c.area_barrier,
         kappa_b: c.kappa_b,
         kappa_a: c.kappa_a,
         kappa_v: c.kappa_v,

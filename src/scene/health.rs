@@ -17,8 +17,8 @@ pub struct HealthLimits {
     pub max_speed: f64,
     /// Largest relative volume drift of a cell. Default 0.05.
     pub max_volume_drift: f64,
-    /// A triangle whose area falls below this fraction of its rest area, or whose normal turns
-    /// by more than 90° against its neighbours' mean, is degenerate or inverted. Default 0.05.
+    /// A triangle whose area falls below this fraction of its rest area is degenerate. Default
+    /// 0.05. (Two neighbouring facets whose normals differ by more than 155° are a fold.)
     pub min_area_ratio: f64,
 }
 

@@ -24,6 +24,10 @@ pub struct MembraneParams {
     pub kappa_s: f64,
     /// Skalak dilation modulus κ_α (energy per area). Default 1; unused by the neo-Hookean law.
     pub kappa_alpha: f64,
+    /// Modulus of the Skalak law's barrier against local area collapse (energy per area; acts
+    /// on triangles below 1/√3 of their rest area, `skalak::AREA_BARRIER_ONSET`). Default 0,
+    /// the paper's law; unused by the neo-Hookean law.
+    pub area_barrier: f64,
     /// Bending modulus κ_B (energy). Default 0.004.
     pub kappa_b: f64,
     /// Global area modulus κ_A (energy per area). Default 1.
@@ -38,6 +42,7 @@ impl Default for MembraneParams {
             shear_law: ShearLaw::Skalak,
             kappa_s: 0.02,
             kappa_alpha: 1.0,
+            area_barrier: 0.0,
             kappa_b: 0.004,
             kappa_a: 1.0,
             kappa_v: 1.0,
@@ -59,6 +64,7 @@ impl MembraneParams {
         SkalakParams {
             kappa_s: self.kappa_s,
             kappa_alpha: self.kappa_alpha,
+            area_barrier: self.area_barrier,
         }
     }
     /// The neo-Hookean parameters of these moduli.
