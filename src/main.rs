@@ -113,12 +113,18 @@ enum Cmd {
         /// The short version
         #[arg(long)]
         quick: bool,
+        /// `paper` only: the r = 9 medium version (50x50x80 boxes with wall layers, one seed)
+        #[arg(long, conflicts_with = "quick")]
+        medium: bool,
         /// Output folder
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Run a study's heavy full version (`paper` without --quick only prints its cost)
+        /// Run a study's heavy full version (`paper` without --quick or --medium only prints its plan and cost)
         #[arg(long)]
         yes: bool,
+        /// Run again the runs in --out made by another results version (instead of refusing)
+        #[arg(long)]
+        rerun_stale: bool,
     },
     /// List the built-in presets
     Presets,
@@ -377,22 +383,43 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
         Some(Cmd::Study {
             name,
             quick,
+            medium,
             out,
             yes,
+            rerun_stale,
         }) => {
+            use rheoscope::study::paper::Mode;
+            if medium && name != "paper" {
+                return Err(AppError::BadInput(format!(
+                    "--medium applies to `study paper` only; `study {name}` has --quick and its full version"
+                )));
+            }
+            let mode = match (quick, medium) {
+                (true, _) => Mode::Quick,
+                (_, true) => Mode::Medium,
+                _ => Mode::Full,
+            };
+            let suffix = match mode {
+                Mode::Full => String::new(),
+                m => format!("-{}", m.name()),
+            };
             let out = out.unwrap_or_else(|| {
                 PathBuf::from("output").join(format!(
-                    "study-{name}{}-{}",
-                    if quick { "-quick" } else { "" },
+                    "study-{name}{suffix}-{}",
                     rheoscope::io::utc_stamp()
                 ))
             });
             match name.as_str() {
-                "single-cell" => rheoscope::study::single_cell(quick, &out).map(|_| ()),
-                "stability" => rheoscope::study::stability::stability(quick, &out).map(|_| ()),
-                "paper" => rheoscope::study::paper::paper(quick, yes, &out).map(|_| ()),
+                "single-cell" => {
+                    rheoscope::study::single_cell(quick, rerun_stale, &out).map(|_| ())
+                }
+                "stability" => {
+                    rheoscope::study::stability::stability(quick, rerun_stale, &out).map(|_| ())
+                }
+                "paper" => rheoscope::study::paper::paper(mode, yes, rerun_stale, &out).map(|_| ()),
                 "error-vs-time" => {
-                    rheoscope::study::error_vs_time::error_vs_time(quick, &out).map(|_| ())
+                    rheoscope::study::error_vs_time::error_vs_time(quick, rerun_stale, &out)
+                        .map(|_| ())
                 }
                 _ => Err(AppError::BadInput(format!(
                     "no study `{name}`; available: single-cell, stability, paper, error-vs-time"

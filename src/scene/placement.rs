@@ -195,6 +195,20 @@ pub fn cell_count(c: &CellsPlan, size: [usize; 3], v0: f64) -> usize {
     }
 }
 
+/// The cells the packer places for `c` in `size`: (free cells, wall-layer cells), counted by
+/// the packer's own rules without packing (for cost estimates).
+pub fn placed_counts(c: &CellsPlan, size: [usize; 3]) -> (usize, usize) {
+    let reference = reference_mesh(c);
+    let ell = geometry::inertia_ellipsoid(&reference.positions, &reference.triangles);
+    let (radius_xy, half_t, _) = extent(&reference.positions);
+    let walls = if c.wall_layer {
+        wall_layer_centres(size, radius_xy, half_t, 0.0).len()
+    } else {
+        0
+    };
+    (cell_count(c, size, ell.volume), walls)
+}
+
 /// The wall-layer geometry: centres of the flat cells on both walls.
 fn wall_layer_centres(size: [usize; 3], radius_xy: f64, half_t: f64, gap: f64) -> Vec<[f64; 3]> {
     let (lx, ly, lz) = (size[0] as f64, size[1] as f64, size[2] as f64);

@@ -19,10 +19,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
+use super::{quick_or_full, run_or_resume, StudyFolder, StudyRun};
 use crate::fluid::{
     equilibrium, nu_from_tau, Collision, Fluid, FluidParams, InitialFlow, Precision,
 };
-use crate::headless::{self, AppError, RunRequest};
+use crate::headless::{AppError, RunRequest};
 use crate::preset::{parse_value, Override};
 
 /// Capillary number of the capsule case, Ca = η γ̇ r/κ_S.
@@ -406,19 +407,13 @@ pub fn rbc_overrides(s: &Setting, strain: (f64, f64)) -> Vec<Override> {
     o
 }
 
-/// A run folder's summary: read if it finished before, else run. `Err(message)` for a run that
-/// was refused or stopped by a health check (the study goes on without it).
+/// A run folder's summary through the shared study run (read, resumed or run). `Err(message)`
+/// for a run that was refused or stopped by a health check (the study goes on without it).
 fn run_or_read(
+    folder: &StudyFolder,
     dir: &Path,
     overrides: Vec<Override>,
 ) -> Result<Result<serde_json::Value, String>, AppError> {
-    let done = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .filter(|s| s["stop_reason"] == "completed");
-    if let Some(s) = done {
-        return Ok(Ok(s));
-    }
     let req = RunRequest {
         preset: "single-cell".into(),
         overrides,
@@ -426,9 +421,13 @@ fn run_or_read(
         quiet: true,
         ..Default::default()
     };
-    match headless::run(&req) {
-        Ok((outcome, _)) => Ok(Ok(serde_json::Value::Object(outcome.summary()))),
-        Err(e @ (AppError::Unstable(_) | AppError::Refused(_))) => Ok(Err(e.to_string())),
+    match run_or_resume(folder, &req, None) {
+        Ok(StudyRun {
+            health_stop: Some(why),
+            ..
+        }) => Ok(Err(why)),
+        Ok(run) => Ok(Ok(run.summary)),
+        Err(e @ AppError::Refused(_)) => Ok(Err(e.to_string())),
         Err(e) => Err(e),
     }
 }
@@ -505,10 +504,9 @@ fn failed(case: &str, setting: String, why: String) -> Row {
 
 /// Runs the three ladders into `out` and writes `error_vs_time.csv`, `.md`, `.json`, `.png`
 /// and `.svg`.
-pub fn error_vs_time(quick: bool, out: &Path) -> Result<Vec<Row>, AppError> {
+pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Row>, AppError> {
     let lad = Ladders::new(quick);
-    std::fs::create_dir_all(out)
-        .map_err(|e| AppError::BadInput(format!("cannot create {}: {e}", out.display())))?;
+    let folder = StudyFolder::open(out, "error-vs-time", quick_or_full(quick), rerun_stale)?;
     let mut rows = Vec::new();
     let nu = nu_from_tau(SHEAR_WAVE_TAU);
     for s in &lad.shear_wave {
@@ -533,7 +531,7 @@ pub fn error_vs_time(quick: bool, out: &Path) -> Result<Vec<Row>, AppError> {
         let label = s.label("capsule");
         let dir = out.join("capsule").join(label.replace(' ', "-"));
         eprintln!("study error-vs-time: capsule {label} → {}", dir.display());
-        match run_or_read(&dir, capsule_overrides(s, lad.capsule_strain))? {
+        match run_or_read(&folder, &dir, capsule_overrides(s, lad.capsule_strain))? {
             Ok(sum) => {
                 let (d, change) = steady_taylor(&taylor_series(&dir)?, lad.capsule_strain);
                 rows.push(Row {
@@ -561,21 +559,23 @@ pub fn error_vs_time(quick: bool, out: &Path) -> Result<Vec<Row>, AppError> {
         let label = s.label("rbc");
         let dir = out.join("rbc").join(label.replace(' ', "-"));
         eprintln!("study error-vs-time: rbc {label} → {}", dir.display());
-        rbc.push(match run_or_read(&dir, rbc_overrides(s, lad.rbc_strain))? {
-            Ok(sum) => Row {
-                case: "rbc".into(),
-                setting: label,
-                error: f64::NAN,
-                wall_seconds: get_f(&sum, "wall_seconds"),
-                value: get_f(&sum, "omega_over_shear"),
-                reference: f64::NAN,
-                extra: f64::NAN,
-                theta: get_f(&sum, "theta_mean_deg"),
-                updates: size_of(&sum) * get_f(&sum, "steps"),
-                note: String::new(),
+        rbc.push(
+            match run_or_read(&folder, &dir, rbc_overrides(s, lad.rbc_strain))? {
+                Ok(sum) => Row {
+                    case: "rbc".into(),
+                    setting: label,
+                    error: f64::NAN,
+                    wall_seconds: get_f(&sum, "wall_seconds"),
+                    value: get_f(&sum, "omega_over_shear"),
+                    reference: f64::NAN,
+                    extra: f64::NAN,
+                    theta: get_f(&sum, "theta_mean_deg"),
+                    updates: size_of(&sum) * get_f(&sum, "steps"),
+                    note: String::new(),
+                },
+                Err(why) => failed("rbc", label, why),
             },
-            Err(why) => failed("rbc", label, why),
-        });
+        );
     }
     // The reference: the first rung of the largest radius (φ2, BGK, f64, n ≈ r).
     let r_max = lad.rbc.iter().map(|s| s.radius).fold(0.0, f64::max);

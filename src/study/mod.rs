@@ -2,13 +2,18 @@
 //! (one run folder each) followed by a table, a CSV and a plot.
 
 pub mod error_vs_time;
+pub mod folder;
 pub mod paper;
+pub mod resume;
 pub mod stability;
+
+pub use folder::{quick_or_full, StudyFolder, RESULTS_VERSION};
+pub use resume::{run_or_resume, Source, StudyRun};
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::headless::{self, AppError, RunRequest};
+use crate::headless::{AppError, RunRequest};
 use crate::preset::{parse_value, Override};
 
 /// Jeffery's tumbling rate of a rigid ellipsoid of aspect ratio p = a/c: 1/(p + 1/p).
@@ -138,11 +143,15 @@ fn get_f(s: &serde_json::Value, k: &str) -> Option<f64> {
     s.get(k).and_then(|v| v.as_f64())
 }
 
-/// Runs the single-cell Ca sweep into `out` and writes `single_cell.csv` and `single_cell.md`.
-pub fn single_cell(quick: bool, out: &Path) -> Result<Vec<SingleCellPoint>, AppError> {
+/// Runs the single-cell Ca sweep into `out` and writes `single_cell.csv` and `single_cell.md`
+/// (`rerun_stale`: run the runs of another results version again, see [`StudyFolder`]).
+pub fn single_cell(
+    quick: bool,
+    rerun_stale: bool,
+    out: &Path,
+) -> Result<Vec<SingleCellPoint>, AppError> {
     let sweep = SingleCellSweep::new(quick);
-    std::fs::create_dir_all(out)
-        .map_err(|e| AppError::BadInput(format!("cannot create {}: {e}", out.display())))?;
+    let folder = StudyFolder::open(out, "single-cell", quick_or_full(quick), rerun_stale)?;
     let mut points = Vec::new();
     for &ca in &sweep.ca {
         let dir: PathBuf = out.join(format!("ca{ca}"));
@@ -151,25 +160,21 @@ pub fn single_cell(quick: bool, out: &Path) -> Result<Vec<SingleCellPoint>, AppE
             sweep.tau(ca),
             dir.display()
         );
-        // A study continues where it stopped: a finished run folder is read, not run again.
-        let done = std::fs::read_to_string(dir.join("summary.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .filter(|s| s["stop_reason"] == "completed");
-        let s = match done {
-            Some(s) => s,
-            None => {
-                let req = RunRequest {
-                    preset: "single-cell".into(),
-                    overrides: sweep.overrides(ca),
-                    out: Some(dir.clone()),
-                    quiet: true,
-                    ..Default::default()
-                };
-                let (outcome, _) = headless::run(&req)?;
-                serde_json::Value::Object(outcome.summary())
-            }
+        let req = RunRequest {
+            preset: "single-cell".into(),
+            overrides: sweep.overrides(ca),
+            out: Some(dir.clone()),
+            quiet: true,
+            ..Default::default()
         };
+        let run = run_or_resume(&folder, &req, None)?;
+        if let Some(why) = run.health_stop {
+            return Err(AppError::Unstable(format!(
+                "{why}; results so far in {}",
+                dir.display()
+            )));
+        }
+        let s = run.summary;
         let g = get_f(&s, "shear_rate").unwrap_or(0.0);
         let nu = (sweep.tau(ca) - 0.5) / 3.0;
         points.push(SingleCellPoint {

@@ -31,7 +31,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use crate::headless::{self, AppError, RunRequest};
+use super::{quick_or_full, run_or_resume, StudyFolder, StudyRun};
+use crate::headless::{AppError, RunRequest};
 use crate::preset::{parse_value, Override};
 pub use crate::stability_map::mesh_edge;
 
@@ -378,24 +379,31 @@ fn step_of(msg: &str) -> Option<u64> {
         .ok()
 }
 
-fn run_case(c: &mut Case, out: &Path) {
+fn run_case(c: &mut Case, folder: &StudyFolder) -> Result<(), AppError> {
     let req = RunRequest {
         preset: c.preset.into(),
         overrides: c.overrides(),
-        out: Some(out.join("cases").join(&c.name)),
+        out: Some(folder.out.join("cases").join(&c.name)),
         force: true,
         quiet: true,
         ..Default::default()
     };
     let t0 = Instant::now();
-    let res = headless::run(&req);
+    let res = run_or_resume(folder, &req, None);
     c.wall_seconds = t0.elapsed().as_secs_f64();
     match res {
-        Ok((o, _)) => {
+        Ok(StudyRun {
+            health_stop: None,
+            summary,
+            ..
+        }) => {
             c.outcome = "stable".into();
-            c.step = o.world.step;
+            c.step = summary["steps"].as_u64().unwrap_or(0);
         }
-        Err(AppError::Unstable(m)) => {
+        Ok(StudyRun {
+            health_stop: Some(m),
+            ..
+        }) => {
             let fold = m.contains("health check `triangle`") && m.contains("folded over");
             c.outcome = if fold && c.preset == SUSPENSION_PRESET {
                 "folded"
@@ -406,6 +414,8 @@ fn run_case(c: &mut Case, out: &Path) {
             c.step = step_of(&m).unwrap_or(0);
             c.message = m.split("; last good state").next().unwrap_or(&m).into();
         }
+        // A stale run or an interrupted study ends the study, as elsewhere.
+        Err(e @ (AppError::BadInput(_) | AppError::Interrupted(_))) => return Err(e),
         Err(e @ AppError::Refused(_)) => {
             c.outcome = "refused".into();
             c.message = e.to_string();
@@ -415,6 +425,7 @@ fn run_case(c: &mut Case, out: &Path) {
             c.message = e.to_string();
         }
     }
+    Ok(())
 }
 
 /// A boundary found in one direction.
@@ -602,13 +613,12 @@ pub fn limits_toml(cases: &[Case], quick: bool) -> String {
 
 /// Runs the study into `out`: `stability.csv`, `stability.md`, `stability.toml`; the full
 /// study also writes `data/stability.toml` when run from the source tree.
-pub fn stability(quick: bool, out: &Path) -> Result<Vec<Case>, AppError> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| AppError::BadInput(format!("cannot create {}: {e}", out.display())))?;
+pub fn stability(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Case>, AppError> {
+    let folder = StudyFolder::open(out, "stability", quick_or_full(quick), rerun_stale)?;
     let mut all = cases(quick);
     let n = all.len();
     for (i, c) in all.iter_mut().enumerate() {
-        run_case(c, out);
+        run_case(c, &folder)?;
         eprintln!(
             "study stability [{}/{n}] {:<28} {:<8} step {:>5}  {:.1} s  {}",
             i + 1,

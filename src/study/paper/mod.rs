@@ -7,11 +7,13 @@
 //! number Re = γ̇ r²/ν = Ca κ_S r/ν²: at fixed τ a small Ca costs 1/Ca steps per strain, at fixed
 //! Re only 1/√Ca, and inertia stays equally small everywhere (the paper neglects it).
 
+mod cost;
 mod figures;
 mod plan;
 mod report;
 mod run;
 
+pub use cost::*;
 use figures::*;
 pub use plan::*;
 use report::*;
@@ -20,8 +22,8 @@ pub use run::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{jeffery, RBC_ASPECT};
-use crate::headless::{self, AppError, RunRequest};
+use super::{jeffery, run_or_resume, SingleCellSweep, StudyFolder, RBC_ASPECT};
+use crate::headless::{AppError, RunRequest};
 use crate::io::plot::{Line, Panel, Style};
 use crate::preset::{parse_value, Override};
 

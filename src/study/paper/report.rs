@@ -6,7 +6,7 @@ use super::*;
 pub(super) fn report(sweep: &PaperSweep, rows: &[Row]) -> String {
     let mut md = format!(
         "# The paper's Figs. 2, 4, 8, 9 ({})\n\nCells r = {}, Re = γ̇r²/ν = {} in every run (τ from Ca), Ca varied through the shear rate at fixed moduli (soft κ_S = 0.02, rigid 0.06, reduced bending 2.5e-3). Averages over the central region L_z/4 < z < 3L_z/4 after the warm-up, over seeds. The single cell's Ca* is its bare Ca (the paper's dilute limit). γ̇_c/γ̇: the central region's shear rate over the nominal 2U/L_z; η/η0 = σ_xz/(η0 γ̇_c) (the paper's definition), η_wall = σ_xz/(η0 · 2U/L_z) = Ca*/Ca; ω̄ and ω* are over γ̇_c (the rate the central cells feel; the paper's profile is linear so its two rates agree). Stress drift: change of the mean wall stress from the third to the last quarter of the averaged strain.\n\n| series | Ca | τ | Ht | Ca* | γ̇_c/γ̇ | η/η0 | η_wall/η0 | paper η/η0 | ω̄/γ̇_c | ω*/γ̇_c | Q_> | θ̄ (°) | D_a^max | a/b−1 | paper a/b−1 | flips ô/î | stress drift | steps | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-        if sweep.quick { "quick" } else { "full" },
+        sweep.mode.name(),
         sweep.radius,
         sweep.re
     );

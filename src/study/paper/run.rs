@@ -89,22 +89,27 @@ pub fn stress_drift(dir: &Path, warmup: f64) -> Option<f64> {
     Some((b - a) / (0.5 * (a + b)))
 }
 
-/// Runs the sweep (quick, or the full one when `yes`), or with neither writes the full sweep's
-/// run list and cost estimate only. Outputs in `out`.
-pub fn paper(quick: bool, yes: bool, out: &Path) -> Result<Vec<Row>, AppError> {
-    let sweep = PaperSweep::new(quick);
-    std::fs::create_dir_all(out)
-        .map_err(|e| AppError::BadInput(format!("cannot create {}: {e}", out.display())))?;
+/// Runs the sweep in `mode` into `out` after printing its plan and cost (also `plan.md`); the
+/// full mode runs only when `yes`, else stops after the plan. Finished runs are read, killed
+/// ones resumed ([`run_or_resume`]); `rerun_stale` runs those of another results version again.
+pub fn paper(mode: Mode, yes: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Row>, AppError> {
+    let sweep = PaperSweep::new(mode);
+    let folder = StudyFolder::open(out, "paper", mode.name(), rerun_stale)?;
     let runs = sweep.runs();
-    if !quick && !yes {
-        let text = cost_estimate(&sweep, &runs)?;
-        crate::io::write_atomic(&out.join("paper-cost.md"), text.as_bytes())?;
-        print!("{text}");
+    let cost = plan_and_cost(&sweep, &runs)?;
+    crate::io::write_atomic(&out.join("plan.md"), cost.text.as_bytes())?;
+    print!("{}", cost.text);
+    if mode == Mode::Full && !yes {
         println!(
-            "\nNot run: this is the paper's full setup. Add --yes to run it, or --quick for the small version."
+            "\nNot run: this is the paper's full setup. Add --yes to run it, or --medium or --quick for a smaller version."
         );
         return Ok(Vec::new());
     }
+    println!(
+        "\nRunning {} runs, ≈ {:.0} hours; a killed study goes on from its runs' last snapshots when started again with the same --out.",
+        runs.len(),
+        cost.hours
+    );
     let mut rows = Vec::new();
     for (k, r) in runs.iter().enumerate() {
         let s = &sweep.series[r.series];
@@ -120,57 +125,30 @@ pub fn paper(quick: bool, yes: bool, out: &Path) -> Result<Vec<Row>, AppError> {
             r.steps,
             dir.display()
         );
-        // A study continues where it stopped: a finished run folder is read, not run again (a
-        // health stop too: the same preset and seed stop again at the same step).
-        let read = || {
-            std::fs::read_to_string(dir.join("summary.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        let req = RunRequest {
+            preset: s.preset.clone(),
+            overrides: r.overrides.clone(),
+            seed: Some(r.seed),
+            out: Some(dir.clone()),
+            quiet: true,
+            ..Default::default()
         };
-        let status_of = |sm: &serde_json::Value| {
-            if sm["stop_reason"] == "completed" {
-                "completed".to_string()
-            } else {
+        // A health stop loses the rest of one run, not the study: its averages up to the last
+        // good state are kept and marked.
+        let run = run_or_resume(&folder, &req, Some(cost.ms_per_step[r.series]))?;
+        let status = match &run.health_stop {
+            None => "completed".to_string(),
+            Some(why) => {
+                eprintln!("study paper: {} Ca = {} stopped: {why}", s.label, r.ca);
                 format!(
-                    "health stop at strain {:.2} of {}",
-                    get_f(sm, "strain").unwrap_or(0.0),
-                    s.strain
+                    "health stop at strain {:.2} of {} ({})",
+                    get_f(&run.summary, "strain").unwrap_or(0.0),
+                    s.strain,
+                    why.split(" at step").next().unwrap_or(why)
                 )
             }
         };
-        let done =
-            read().filter(|sm| sm["stop_reason"] == "completed" || sm["stop_reason"] == "unstable");
-        let (summary, status) = match done {
-            Some(s) => {
-                let st = status_of(&s);
-                (s, st)
-            }
-            None => {
-                let req = RunRequest {
-                    preset: s.preset.clone(),
-                    overrides: r.overrides.clone(),
-                    seed: Some(r.seed),
-                    out: Some(dir.clone()),
-                    quiet: true,
-                    ..Default::default()
-                };
-                match headless::run(&req) {
-                    Ok((outcome, _)) => (
-                        serde_json::Value::Object(outcome.summary()),
-                        "completed".to_string(),
-                    ),
-                    // A health stop loses the rest of one run, not the study: its averages
-                    // up to the stop are kept and marked.
-                    Err(AppError::Unstable(why)) => {
-                        eprintln!("study paper: {} Ca = {} stopped: {why}", s.label, r.ca);
-                        let sm = read().unwrap_or(serde_json::Value::Null);
-                        let st = status_of(&sm);
-                        (sm, st)
-                    }
-                    Err(e) => return Err(e),
-                }
-            }
-        };
+        let summary = run.summary;
         let single = s.ht.is_none();
         // The single cell has no profiles: its box's shear is the nominal one.
         let shear_ratio = if single {
