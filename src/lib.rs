@@ -23,6 +23,16 @@ impl<T> SharedPtr<T> {
     }
 }
 
+/// `eprintln!` that ignores a closed or hung-up stderr instead of panicking: after a hang-up
+/// the results must still be written.
+#[macro_export]
+macro_rules! note {
+    ($($t:tt)*) => {{
+        use ::std::io::Write as _;
+        let _ = ::std::writeln!(::std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod bench;
 pub mod check;
 pub mod contact;
@@ -30,6 +40,7 @@ pub mod coupling;
 pub mod fluid;
 pub mod headless;
 pub mod io;
+pub mod mem;
 pub mod membrane;
 pub mod observe;
 pub mod preset;

@@ -157,20 +157,20 @@ fn run_cmd(req: RunRequest) -> Result<(), AppError> {
     let (outcome, dir) = match headless::run(&req) {
         Err(AppError::Done(dir)) => {
             if !req.quiet {
-                println!("results in {dir}");
+                out(&format!("results in {dir}"));
             }
             return Ok(());
         }
         r => r?,
     };
     if !req.quiet {
-        println!(
+        out(&format!(
             "{} steps, strain {:.3}, {:.1} s: results in {}",
             outcome.world.step,
             outcome.world.strain,
             outcome.wall_seconds,
             dir.display()
-        );
+        ));
     }
     Ok(())
 }
@@ -418,6 +418,74 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
     }
 }
 
+/// A line on stdout; a closed stdout (a hung-up terminal) is not an error here.
+fn out(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
+
+/// The global allocator: the system's, except that a request it refuses ends the process with
+/// a message and exit 3 instead of an abort with a backtrace. The large buffers are allocated
+/// fallibly ([`rheoscope::mem`]) and refused with a clear error before this is reached.
+struct OutOfMemoryExits;
+
+// SAFETY: every call is forwarded unchanged to the system allocator.
+unsafe impl std::alloc::GlobalAlloc for OutOfMemoryExits {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let p = unsafe { std::alloc::System.alloc(layout) };
+        if p.is_null() {
+            out_of_memory(layout.size());
+        }
+        p
+    }
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        unsafe { std::alloc::System.alloc_zeroed(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        let p = unsafe { std::alloc::System.realloc(ptr, layout, new) };
+        if p.is_null() {
+            out_of_memory(new);
+        }
+        p
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: OutOfMemoryExits = OutOfMemoryExits;
+
+/// Writes the out-of-memory message with no allocation (plain `write` of stack bytes) and
+/// exits 3 at once. `alloc_zeroed` is left out: [`rheoscope::mem::zeroed`] handles its null.
+fn out_of_memory(size: usize) -> ! {
+    let mut buf = [0u8; 160];
+    let mut n = 0;
+    let mut put = |b: &[u8]| {
+        let k = b.len().min(buf.len() - n);
+        buf[n..n + k].copy_from_slice(&b[..k]);
+        n += k;
+    };
+    put(b"error: out of memory: the system refused ");
+    let mut digits = [0u8; 20];
+    let (mut v, mut d) = (size, digits.len());
+    loop {
+        d -= 1;
+        digits[d] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    put(&digits[d..]);
+    put(b" bytes; use a smaller box or fewer cells (snapshots already written are kept)\n");
+    // SAFETY: write(2) of an initialised stack buffer, then _exit(2); neither allocates.
+    unsafe {
+        libc::write(2, buf.as_ptr().cast(), n);
+        libc::_exit(3)
+    }
+}
+
 /// A bench report: one JSON object with `--json`, else its text.
 fn print_report<R: serde::Serialize + std::fmt::Display>(json: bool, r: &R) {
     if json {
@@ -432,7 +500,7 @@ fn main() -> ExitCode {
     match main_inner(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            rheoscope::note!("error: {e}");
             ExitCode::from(e.code() as u8)
         }
     }

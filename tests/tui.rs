@@ -498,6 +498,19 @@ impl Tmux {
             .output()
             .expect("run tmux")
     }
+    /// A detached 80×24 session `t` running `sh -c script`.
+    fn start(&self, script: &str) {
+        let size = ["-x", "80", "-y", "24"];
+        let out = self.cmd(
+            &[
+                &["new-session", "-d", "-s", "t"],
+                &size[..],
+                &["sh", "-c", script],
+            ]
+            .concat(),
+        );
+        assert!(out.status.success(), "tmux new-session: {out:?}");
+    }
     fn capture(&self) -> String {
         String::from_utf8_lossy(&self.cmd(&["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
     }
@@ -528,21 +541,10 @@ impl Drop for Tmux {
 
 #[test]
 fn tmux_session_pause_change_snapshot_quit() {
-    let have = Proc::new("tmux")
-        .arg("-V")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !have {
-        if std::env::var_os("CI").is_some() {
-            panic!("tmux is not installed, and CI is set: install tmux");
-        }
-        println!("note: tmux is not installed; skipping the tmux session test");
+    if !have_tmux() {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("rheoscope-tui-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("rheoscope-tui-");
     let bin = env!("CARGO_BIN_EXE_rheoscope");
     let script = format!(
         "cd '{}' && '{bin}' tui single-cell --set 'box.size=[16,12,16]' --set cells.radius=3 \
@@ -552,20 +554,7 @@ fn tmux_session_pause_change_snapshot_quit() {
     let tmux = Tmux {
         socket: format!("rheoscope-test-{}", std::process::id()),
     };
-    let out = tmux.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "t",
-        "-x",
-        "80",
-        "-y",
-        "24",
-        "sh",
-        "-c",
-        &script,
-    ]);
-    assert!(out.status.success(), "tmux new-session: {out:?}");
+    tmux.start(&script);
     let is_braille = |c: char| ('\u{2801}'..='\u{28ff}').contains(&c);
     // The first frame with the cell and live curves.
     tmux.wait_for("first frame", 30, |c| {
@@ -617,6 +606,155 @@ fn tmux_session_pause_change_snapshot_quit() {
         run.display()
     );
     assert!(snap.contains("snapshot written"), "{snap}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A fresh folder `<tmp>/<prefix><pid>`.
+fn scratch(prefix: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("{prefix}{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// True when tmux can be run; without it the test is skipped, except under CI.
+fn have_tmux() -> bool {
+    let have = Proc::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !have {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "tmux is not installed, and CI is set: install tmux"
+        );
+        println!("note: tmux is not installed; skipping the tmux session test");
+    }
+    have
+}
+
+/// The keys of a small, fast single-cell run (about 2000 steps/s on 2 cores).
+const SMALL: [&str; 8] = [
+    "--set",
+    "box.size=[16,12,16]",
+    "--set",
+    "cells.radius=3",
+    "--set",
+    "cells.mesh_frequency=3",
+    "--set",
+    "run.strain=500",
+];
+
+/// Killing the pane mid-run hangs the workbench up: it writes a snapshot, the results so far
+/// and RESUME.txt and exits 129; resuming that snapshot to step k + 40 gives the same state,
+/// bit for bit, as a run straight to k + 40.
+#[test]
+fn tmux_hang_up_saves_the_run_and_resuming_equals_the_uninterrupted_run() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-hup-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    // The shell ignores the hang-up so that it can record the exit code; rheoscope installs
+    // its own handler over the inherited "ignore".
+    let script = format!(
+        "cd '{}' && trap '' HUP; '{bin}' tui single-cell {}; echo $? > code.txt",
+        dir.display(),
+        SMALL.map(|a| format!("'{a}'")).join(" ")
+    );
+    let tmux = Tmux {
+        socket: format!("rheoscope-hup-{}", std::process::id()),
+    };
+    tmux.start(&script);
+    tmux.wait_for("first frame", 30, |c| {
+        c.contains("running") && c.contains("ω̄/γ̇")
+    });
+    std::thread::sleep(Duration::from_millis(1500));
+    tmux.cmd(&["kill-pane", "-t", "t"]);
+    let code_file = dir.join("code.txt");
+    let t0 = Instant::now();
+    while !std::fs::read_to_string(&code_file).is_ok_and(|c| c.ends_with('\n')) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no exit within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let code = std::fs::read_to_string(&code_file).unwrap();
+    assert_eq!(code.trim(), "129", "exit code after the hang-up");
+    let runs: Vec<PathBuf> = std::fs::read_dir(dir.join("output"))
+        .expect("output folder")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    let run = &runs[0];
+    for f in ["summary.json", "timeseries.csv", "run.h5", "RESUME.txt"] {
+        assert!(run.join(f).is_file(), "no {f} in {}", run.display());
+    }
+    assert!(
+        !run.join("rheoscope.lock").exists(),
+        "the lock outlived the run"
+    );
+    let snap = std::fs::read_dir(run)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("snapshot-")
+        })
+        .expect("a snapshot in the run folder");
+    let note = std::fs::read_to_string(run.join("RESUME.txt")).unwrap();
+    assert!(
+        note.contains(&format!("--resume {}", snap.display())),
+        "{note}"
+    );
+    let (world, _) = rheoscope::io::snapshot::read(&snap).unwrap();
+    assert!(world.step > 0, "the hang-up came before the first step");
+    let end = (world.step + 40).to_string();
+    let go = |args: &[&str]| {
+        let out = Proc::new(bin).args(args).output().expect("run rheoscope");
+        assert!(out.status.success(), "{args:?}: {out:?}");
+    };
+    let (resumed, straight) = (dir.join("resumed"), dir.join("straight"));
+    go(&[
+        "run",
+        "--resume",
+        snap.to_str().unwrap(),
+        "--steps",
+        &end,
+        "--quiet",
+        "--out",
+        resumed.to_str().unwrap(),
+    ]);
+    let straight_args = [
+        &["run", "single-cell"][..],
+        &SMALL[..],
+        &["--steps", &end, "--quiet"],
+    ];
+    go(&[
+        &straight_args.concat()[..],
+        &["--out", straight.to_str().unwrap()],
+    ]
+    .concat());
+    let last = rheoscope::io::snapshot::file_name(world.step + 40);
+    let (a, _) = rheoscope::io::snapshot::read(&resumed.join(&last)).unwrap();
+    let (b, _) = rheoscope::io::snapshot::read(&straight.join(&last)).unwrap();
+    let bits = |w: &rheoscope::scene::World| -> Vec<u64> {
+        let f = w.fluid.as_ref().unwrap().populations();
+        let x = w.cells.as_ref().unwrap().x.concat();
+        f.iter()
+            .chain(&x)
+            .chain([&w.strain])
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert!(
+        bits(&a) == bits(&b),
+        "the resumed run differs from the uninterrupted one"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -12,6 +12,7 @@
 mod cost;
 mod fit;
 mod limits;
+pub mod memory;
 mod report;
 
 use crate::fluid::Collision;
@@ -21,6 +22,7 @@ use crate::units;
 pub use crate::stability_map::{Limit, Measured, STABILITY_TOML};
 pub use cost::Estimate;
 pub use fit::CellGeometry;
+pub use memory::Budget;
 pub use report::sig;
 
 /// One criterion's verdict.
@@ -67,9 +69,24 @@ pub const TAU_MIN_BGK: f64 = 0.55;
 /// Smallest τ for TRT (Λ = 1/4 is its most stable choice).
 pub const TAU_MIN_TRT: f64 = 0.505;
 
+/// What to do when the memory does not fit.
+const MEMORY_WAY_OUT: &str =
+    "use a smaller box.size or fewer cells, or fluid.precision = \"f32\" (the populations take half)";
+
 impl Check {
-    /// Evaluates a plan.
+    /// Evaluates a plan, its memory against what the process may use now.
     pub fn of(plan: &Plan) -> Check {
+        Check::against(plan, &Budget::now(), false)
+    }
+
+    /// Evaluates a live change of a running world (or a resumed one): the world keeps its
+    /// memory, as a change cannot alter the box, the cells or the storage precision.
+    pub fn of_live(plan: &Plan) -> Check {
+        Check::against(plan, &Budget::now(), true)
+    }
+
+    /// Evaluates a plan against a memory budget; `live`: the memory is held already.
+    pub fn against(plan: &Plan, budget: &Budget, live: bool) -> Check {
         let mut derived = Vec::new();
         let mut verdicts = Vec::new();
         let mut fits = Vec::new();
@@ -202,11 +219,25 @@ impl Check {
             unmapped.extend(more_unmapped);
         }
         verdicts.extend(fits);
+        let memory_bytes: f64 = memory.iter().map(|m| m.1).sum();
+        if plan.box_size.is_some() {
+            let held = if live { memory_bytes } else { 0.0 };
+            let (ok, warning, limit) = memory::verdict(memory_bytes, held, budget);
+            verdicts.push(Verdict {
+                name: "memory",
+                value: memory_bytes,
+                limit,
+                ok,
+                warning,
+                way_out: MEMORY_WAY_OUT.into(),
+                fit: false,
+            });
+        }
         Check {
             derived,
             verdicts,
             unmapped,
-            memory_bytes: memory.iter().map(|m| m.1).sum(),
+            memory_bytes,
             memory,
         }
     }
@@ -222,6 +253,14 @@ impl Check {
             .iter()
             .filter(|v| !v.ok)
             .map(|v| {
+                if v.name == "memory" {
+                    return format!(
+                        "memory: the run needs {} but {}; {}",
+                        crate::mem::bytes(v.value as u64),
+                        v.limit,
+                        v.way_out
+                    );
+                }
                 format!(
                     "{} = {} is outside the {} range ({}); {}",
                     v.name,

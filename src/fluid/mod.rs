@@ -179,6 +179,16 @@ impl ForceField {
         }
     }
 
+    /// A zero field of `n` nodes, or an error when the memory cannot be had.
+    pub fn try_zeros(n: usize) -> Result<Self, crate::mem::AllocError> {
+        let part = || crate::mem::zeroed(n, "force field");
+        Ok(ForceField {
+            fx: part()?,
+            fy: part()?,
+            fz: part()?,
+        })
+    }
+
     /// Set every component to zero (keeps the allocation).
     pub fn clear(&mut self) {
         self.fx.fill(0.0);
@@ -219,7 +229,7 @@ impl Fluid {
     /// `params.body_force` is non-zero).
     ///
     /// # Panics
-    /// If a dimension is zero, τ ≤ ½, or TRT's Λ ≤ 0.
+    /// If a dimension is zero, τ ≤ ½, TRT's Λ ≤ 0, or the memory cannot be had.
     pub fn new(
         size: [usize; 3],
         params: &FluidParams,
@@ -227,6 +237,21 @@ impl Fluid {
         with_force_field: bool,
         init: InitialFlow,
     ) -> Fluid {
+        Fluid::try_new(size, params, wall_speed, with_force_field, init)
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`Fluid::new`], with an error instead of a panic when the memory cannot be had.
+    ///
+    /// # Panics
+    /// If a dimension is zero, τ ≤ ½, or TRT's Λ ≤ 0 (a plan's validation excludes them).
+    pub fn try_new(
+        size: [usize; 3],
+        params: &FluidParams,
+        wall_speed: f64,
+        with_force_field: bool,
+        init: InitialFlow,
+    ) -> Result<Fluid, crate::mem::AllocError> {
         assert!(
             size.iter().all(|&n| n > 0),
             "fluid box size {size:?} must be positive in every direction"
@@ -234,15 +259,19 @@ impl Fluid {
         check_params(params);
         let [nx, ny, nz] = size;
         let store = match params.precision {
-            Precision::F64 => Store::F64(Lattice::new(nx, ny, nz)),
-            Precision::F32 => Store::F32(Lattice::new(nx, ny, nz)),
+            Precision::F64 => Store::F64(Lattice::try_new(nx, ny, nz)?),
+            Precision::F32 => Store::F32(Lattice::try_new(nx, ny, nz)?),
         };
         let n = nx * ny * nz;
+        let force = match with_force_field {
+            true => Some(ForceField::try_zeros(n)?),
+            false => None,
+        };
         let mut fluid = Fluid {
             size,
             params: *params,
             wall_speed,
-            force: with_force_field.then(|| ForceField::zeros(n)),
+            force,
             store,
             steps: 0,
             wall_stress: 0.0,
@@ -261,7 +290,7 @@ impl Fluid {
                 }
             }
         });
-        fluid
+        Ok(fluid)
     }
 
     /// Box size `[nx, ny, nz]`.

@@ -211,7 +211,55 @@ impl Group {
     }
 }
 
+/// The attribute holding a dataset's CRC-32 (IEEE, of its values' little-endian bytes in
+/// C order); every dataset written here carries one and every read verifies it.
+pub const CHECKSUM: &str = "crc32";
+
+/// Element types whose little-endian bytes are checksummed.
+pub trait LeBytes: Copy {
+    /// Bytes per value.
+    const SIZE: usize;
+    /// Appends the value's little-endian bytes.
+    fn put(self, out: &mut Vec<u8>);
+}
+
+macro_rules! le_bytes {
+    ($($t:ty),*) => {$(
+        impl LeBytes for $t {
+            const SIZE: usize = std::mem::size_of::<$t>();
+            fn put(self, out: &mut Vec<u8>) {
+                out.extend_from_slice(&self.to_le_bytes());
+            }
+        }
+    )*};
+}
+le_bytes!(f64, u64, i32, i8);
+
+/// CRC-32 of values, in blocks through a small buffer.
+pub fn crc32<T: LeBytes>(values: &[T]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    let mut buf = Vec::with_capacity(8192);
+    for block in values.chunks(8192 / T::SIZE) {
+        buf.clear();
+        block.iter().for_each(|v| v.put(&mut buf));
+        h.update(&buf);
+    }
+    h.finalize()
+}
+
+impl Values {
+    fn crc32(&self) -> u32 {
+        match self {
+            Values::F64(v) => crc32(v),
+            Values::U64(v) => crc32(v),
+            Values::I32(v) => crc32(v),
+            Values::I8(v) => crc32(v),
+        }
+    }
+}
+
 fn put_dataset(b: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
+    b.set_attr(CHECKSUM, AttrValue::U64(u64::from(d.values.crc32())));
     match &d.values {
         Values::F64(v) => b.with_f64_data(v),
         Values::U64(v) => b.with_u64_data(v),
@@ -269,6 +317,10 @@ pub struct Read<T> {
 /// An HDF5 file opened for reading (held in memory).
 pub struct Reader {
     file: File,
+    /// The file's length: no dataset of a contiguous, uncompressed file holds more bytes.
+    len: u64,
+    /// Datasets read that carried no checksum (files written before checksums).
+    unchecked: std::cell::RefCell<Vec<String>>,
 }
 
 /// Runs a closure of the HDF5 reader, turning a panic inside the library (on a damaged file)
@@ -307,8 +359,13 @@ impl Reader {
         }
         quietly(|| {
             guarded("not a readable HDF5 file", || {
+                let len = bytes.len() as u64;
                 File::from_bytes(bytes)
-                    .map(|file| Reader { file })
+                    .map(|file| Reader {
+                        file,
+                        len,
+                        unchecked: Default::default(),
+                    })
                     .map_err(|e| h5err("not a readable HDF5 file", e))
             })
         })
@@ -382,7 +439,17 @@ impl Reader {
         quietly(|| guarded(path, || Ok(self.file.group(path).is_ok())).unwrap_or(false))
     }
 
-    fn read_with<T>(
+    /// The file's length in bytes.
+    pub fn file_len(&self) -> u64 {
+        self.len
+    }
+
+    /// Datasets read so far that carried no checksum.
+    pub fn unchecked(&self) -> Vec<String> {
+        self.unchecked.borrow().clone()
+    }
+
+    fn read_with<T: LeBytes>(
         &self,
         path: &str,
         f: impl FnOnce(&hdf5_pure::Dataset) -> Result<Vec<T>, hdf5_pure::Error>,
@@ -392,13 +459,38 @@ impl Reader {
                 let what = format!("dataset {path}");
                 let ds = self.file.dataset(path).map_err(|e| h5err(&what, e))?;
                 let shape = ds.shape().map_err(|e| h5err(&what, e))?;
+                // The shape is checked against the file before anything is allocated for it.
+                let n = shape.iter().try_fold(1u64, |a, &d| a.checked_mul(d));
+                let need = n.and_then(|n| n.checked_mul(T::SIZE as u64));
+                if need.is_none_or(|b| b > self.len) {
+                    return Err(H5Error(format!(
+                        "{what}: its shape {shape:?} needs more bytes than the whole file ({}): the file is damaged",
+                        self.len
+                    )));
+                }
+                let n = n.unwrap_or(0);
                 let values = f(&ds).map_err(|e| h5err(&what, e))?;
-                let n: u64 = shape.iter().product();
                 if values.len() as u64 != n {
                     return Err(H5Error(format!(
                         "{what}: {} values for shape {shape:?} (truncated?)",
                         values.len()
                     )));
+                }
+                let stored = ds
+                    .attrs()
+                    .ok()
+                    .and_then(|a| a.get(CHECKSUM).and_then(Attr::from_h5))
+                    .and_then(|a| a.as_u64());
+                match stored {
+                    Some(c) => {
+                        let got = crc32(&values);
+                        if u64::from(got) != c {
+                            return Err(H5Error(format!(
+                                "{what}: checksum mismatch (stored crc32 {c:08x}, computed {got:08x}): the file is damaged"
+                            )));
+                        }
+                    }
+                    None => self.unchecked.borrow_mut().push(path.to_string()),
                 }
                 Ok(Read { shape, values })
             })

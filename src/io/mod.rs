@@ -5,6 +5,7 @@
 
 pub mod export;
 pub mod hdf5;
+pub mod lock;
 pub mod plot;
 pub mod snapshot;
 pub mod stretch;
@@ -31,11 +32,15 @@ pub struct IoError {
 }
 
 fn io_err(path: &Path, e: std::io::Error) -> IoError {
-    let hint = if e.raw_os_error() == Some(28) {
-        " (the disk is full: free space or choose another --out; nothing already written was removed)".into()
-    } else {
-        String::new()
+    let what = match e.raw_os_error() {
+        Some(28) | Some(122) => {
+            "the disk is full (or the quota reached): free space or give another --out"
+        }
+        Some(13) | Some(1) | Some(30) => "the folder is not writable: give another --out",
+        Some(17) | Some(20) => "a file stands where a folder should be: give another --out",
+        _ => "give another --out, or fix the cause above",
     };
+    let hint = format!("; {what} (nothing already written was removed)");
     IoError {
         path: path.display().to_string(),
         source: e,
@@ -49,6 +54,13 @@ pub fn run_dir(out: Option<&Path>, preset: &str) -> Result<PathBuf, IoError> {
         Some(d) => d.to_path_buf(),
         None => PathBuf::from("output").join(format!("{preset}-{}", utc_stamp())),
     };
+    if dir.exists() && !dir.is_dir() {
+        return Err(IoError {
+            path: dir.display().to_string(),
+            source: std::io::Error::other("it is a file, not a folder"),
+            hint: "; give --out a folder that does not exist yet or is a run folder (nothing was removed)".into(),
+        });
+    }
     fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
     Ok(dir)
 }
@@ -103,6 +115,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
         let _ = fs::remove_file(&tmp);
         io_err(path, e)
     })
+}
+
+/// The file of an interrupted run's folder that says how to continue it.
+pub const RESUME_FILE: &str = "RESUME.txt";
+
+/// Writes `RESUME.txt`: why the run stopped, then the command that continues it.
+pub fn write_resume(dir: &Path, why: &str, command: &str) -> Result<PathBuf, IoError> {
+    let path = dir.join(RESUME_FILE);
+    write_atomic(
+        &path,
+        format!("{why}\nTo continue it:\n\n    {command}\n").as_bytes(),
+    )?;
+    Ok(path)
 }
 
 /// Writes `summary.json`. Non-finite numbers are written as `null`, never as NaN.

@@ -1,7 +1,7 @@
 //! Snapshots: the full restart state in `snapshot-<step:09>.h5`, written atomically
 //! (temporary file in the same folder, fsync, rename).
 //!
-//! Layout (format version 2; every name is read back by [`read`] and by the h5py test):
+//! Layout (format version 3; every name is read back by [`read`] and by the h5py test):
 //!
 //! | path | content |
 //! |---|---|
@@ -11,8 +11,13 @@
 //! | `/cells/reference` | the reference mesh: `positions` [nv, 3], `triangles` [nt, 3], `labels` \[nv\] |
 //! | `/observer` | attributes `state_json` (the [`Observer`] without its samples), `columns`, `n_samples`; `step` \[ns\], `strain` \[ns\], `values` [ns, ncol] |
 //!
-//! Version 2 added `wall_cells`, `anchors`, `min_distance` and `placement_json`; reading a
-//! snapshot never re-runs the packer. Version 1 files are read when they hold no wall layers.
+//! Every dataset carries a `crc32` attribute (CRC-32 of its values' little-endian bytes),
+//! verified on reading: a damaged dataset is refused, naming it and the file.
+//!
+//! Version 3 added the checksums (older files are read with a warning); version 2 added
+//! `wall_cells`, `anchors`, `min_distance` and `placement_json`; reading a snapshot never
+//! re-runs the packer. Version 1 files are read when they hold no wall layers. Every shape is
+//! held against the file's length before anything is allocated for it.
 //!
 //! The time series is stored as datasets rather than inside the JSON because JSON has no NaN
 //! (the first sample's ω̄/γ̇ is NaN by design) and the datasets keep every value bit for bit.
@@ -31,18 +36,26 @@ use crate::scene::{Cells, World};
 /// The `format` attribute of a snapshot.
 pub const FORMAT: &str = "rheoscope-snapshot";
 /// The layout version this build writes and reads.
-pub const FORMAT_VERSION: u64 = 2;
+pub const FORMAT_VERSION: u64 = 3;
 
-/// Errors reading a snapshot (exit code 2).
+/// Errors reading a snapshot.
 #[derive(Debug, thiserror::Error)]
 pub enum SnapshotError {
-    /// Not readable or not a rheoscope snapshot.
+    /// Not readable, damaged (a checksum differs), or not a rheoscope snapshot (exit 2).
     #[error("cannot read snapshot {path}: {reason}")]
     Unreadable {
         /// File.
         path: String,
         /// Why.
         reason: String,
+    },
+    /// Sound, but its world does not fit in memory (exit 3).
+    #[error("cannot resume snapshot {path}: {source}")]
+    Memory {
+        /// File.
+        path: String,
+        /// What could not be allocated.
+        source: crate::mem::AllocError,
     },
 }
 
@@ -175,6 +188,11 @@ fn encode(world: &World, observer: &Observer) -> Group {
 /// a multiple of `run.sample_every`) is dropped, so the resumed time series matches that of a
 /// run that never stopped.
 pub fn read(path: &Path) -> Result<(World, Observer), SnapshotError> {
+    read_noting(path).map(|(w, o, _)| (w, o))
+}
+
+/// [`read`], with the warnings about the file (a snapshot written before checksums).
+pub fn read_noting(path: &Path) -> Result<(World, Observer, Vec<String>), SnapshotError> {
     let fail = |reason: String| SnapshotError::Unreadable {
         path: path.display().to_string(),
         reason,
@@ -188,10 +206,65 @@ pub fn read(path: &Path) -> Result<(World, Observer), SnapshotError> {
         ));
     }
     let r = Reader::open(path).map_err(|e| fail(e.to_string()))?;
-    decode(&r).map_err(fail)
+    let mut memory = None;
+    let (world, observer) = decode(&r, &mut memory).map_err(|reason| match memory {
+        Some(source) => SnapshotError::Memory {
+            path: path.display().to_string(),
+            source,
+        },
+        None => fail(reason),
+    })?;
+    let unchecked = r.unchecked();
+    let mut notes = Vec::new();
+    if !unchecked.is_empty() {
+        let version = r.attr_u64("/", "format_version").unwrap_or(0);
+        if version >= 3 {
+            return Err(fail(format!(
+                "dataset {} has no checksum although the file's format has them: the file is damaged",
+                unchecked[0]
+            )));
+        }
+        notes.push(format!(
+            "{} was written without checksums (format version {version}): damage to it cannot be detected",
+            path.display()
+        ));
+    }
+    Ok((world, observer, notes))
 }
 
-fn decode(r: &Reader) -> Result<(World, Observer), String> {
+/// The bytes the plan's fluid needs stored: a box larger than the file cannot be its box.
+fn check_sizes(plan: &Plan, file_len: u64) -> Result<(), String> {
+    let Some([nx, ny, nz]) = plan.box_size else {
+        return Ok(());
+    };
+    let need = [nx, ny, nz, 19, 8]
+        .iter()
+        .try_fold(1u64, |a, &d| a.checked_mul(d as u64));
+    if need.is_none_or(|b| b > file_len) {
+        return Err(format!(
+            "its box {:?} needs more population bytes than the file holds ({file_len}): the file is damaged",
+            [nx, ny, nz]
+        ));
+    }
+    // Positions, velocities and forces of one cell: 72 bytes per vertex of 10n² + 2.
+    let n = plan.cells.as_ref().map_or(0, |c| c.mesh_frequency as u64);
+    let per_cell = n
+        .checked_mul(n)
+        .and_then(|m| m.checked_mul(720)?.checked_add(144));
+    if per_cell.is_none_or(|b| b > file_len) {
+        return Err(format!(
+            "its cells' mesh frequency {n} needs more vertex bytes than the file holds ({file_len}): the file is damaged"
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes the world and observer; an allocation that fails is put in `memory` (and the
+/// error string is empty).
+fn decode(
+    r: &Reader,
+    memory: &mut Option<crate::mem::AllocError>,
+) -> Result<(World, Observer), String> {
     let e = |e: super::hdf5::H5Error| e.to_string();
     let root = r
         .attrs("/")
@@ -214,6 +287,7 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
     let plan_json = r.attr_str("/", "plan_json").map_err(e)?;
     let plan: Plan = serde_json::from_str(&plan_json)
         .map_err(|err| format!("its parameters (plan_json) do not parse: {err}"))?;
+    check_sizes(&plan, r.file_len())?;
     let cells = match (&plan.cells, plan.box_size) {
         (Some(c), Some(size)) if !plan.is_stretch() => {
             let attrs = r.attrs("cells").map_err(e)?;
@@ -223,6 +297,15 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
                 Some(other) => Err(format!("cells attribute {name} = {other:?} is not a count")),
             };
             let n_cells = count("n_cells")?.ok_or("its cells have no n_cells attribute")?;
+            let nv = 10 * c.mesh_frequency * c.mesh_frequency + 2;
+            if n_cells
+                .checked_mul(nv)
+                .is_none_or(|v| v as u64 > r.file_len() / 72)
+            {
+                return Err(format!(
+                    "its {n_cells} cells need more vertex bytes than the file holds: the file is damaged"
+                ));
+            }
             let wall_cells = match count("wall_cells")? {
                 Some(n) => n,
                 None if !c.wall_layer => 0,
@@ -249,7 +332,13 @@ fn decode(r: &Reader) -> Result<(World, Observer), String> {
         }
         _ => None,
     };
-    let mut world = World::with_cells(&plan, cells);
+    let mut world = match World::try_with_cells(&plan, cells) {
+        Ok(w) => w,
+        Err(m) => {
+            *memory = Some(m);
+            return Err(String::new());
+        }
+    };
     world.step = r.attr_u64("/", "step").map_err(e)?;
     world.strain = r.attr_f64("/", "strain").map_err(e)?;
 

@@ -320,11 +320,17 @@ impl RunHandle {
 
 /// Starts the solver in a background thread.
 pub fn spawn(world: World, opts: RunOptions) -> RunHandle {
+    let observer = Observer::for_world(&world);
+    spawn_with(world, observer, opts)
+}
+
+/// Starts the solver of a resumed run (its observer carried on) in a background thread.
+pub fn spawn_with(world: World, observer: Observer, opts: RunOptions) -> RunHandle {
     let (ctx, crx) = channel();
     let (etx, erx) = channel();
     let join = std::thread::Builder::new()
         .name("solver".into())
-        .spawn(move || run_loop(world, opts, crx, etx))
+        .spawn(move || run_loop_with(world, observer, opts, crx, etx))
         .expect("spawn solver thread");
     RunHandle {
         commands: ctx,
@@ -447,7 +453,7 @@ pub fn run_loop_with(
                     shown_cell = n;
                     last_frame = Instant::now() - Duration::from_secs(1);
                 }
-                Some(Command::Restart) => match World::new(&initial_plan) {
+                Some(Command::Restart) => match restart(&initial_plan) {
                     Ok(w) => {
                         world = w;
                         observer = Observer::for_world(&world);
@@ -586,10 +592,24 @@ pub fn run_loop_with(
 /// before it reaches the world. Returns what changed, or why it was refused.
 pub fn apply_change(world: &mut World, changes: &[Override]) -> Result<String, String> {
     let new = world.changed_plan(changes)?;
-    if let Some(bad) = Check::of(&new).first_failure() {
+    if let Some(bad) = Check::of_live(&new).first_failure() {
         return Err(bad);
     }
     Ok(world.adopt(new, changes))
+}
+
+/// A new world from the run's first plan, the memory checked first: the running world is
+/// still held while the new one is built.
+fn restart(plan: &crate::preset::Plan) -> Result<World, String> {
+    let check = Check::of(plan);
+    if let Some(bad) = check.verdicts.iter().find(|v| v.name == "memory" && !v.ok) {
+        return Err(format!(
+            "restart refused: it needs {} beside the running world, but {}; quit (q) and start again",
+            crate::mem::bytes(bad.value as u64),
+            bad.limit
+        ));
+    }
+    World::new(plan).map_err(|e| e.to_string())
 }
 
 /// Strain of averaging after which the live run reports impossible results: shorter averages

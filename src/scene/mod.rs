@@ -87,23 +87,38 @@ impl World {
             }
             _ => None,
         };
-        Ok(World::with_cells(plan, cells))
+        World::try_with_cells(plan, cells).map_err(|e| SceneError::Refused(e.to_string()))
     }
 
     /// The world of a plan around cells already built (placed, filled from a snapshot, or set
     /// on a lattice by `bench step`): the fluid starts in the developed shear flow with cells.
+    ///
+    /// # Panics
+    /// If the memory cannot be had ([`World::try_with_cells`] returns the error instead).
     pub fn with_cells(plan: &Plan, cells: Option<Cells>) -> World {
-        let fluid = plan.box_size.map(|size| {
-            // A fluid-only scene starts at rest (reaching the steady profile is its test); cells
-            // start in the developed shear flow they are to be studied in.
-            let init = if cells.is_some() {
-                InitialFlow::Couette
-            } else {
-                InitialFlow::Rest
-            };
-            Fluid::new(size, &plan.fluid, plan.wall_speed(), cells.is_some(), init)
-        });
-        World {
+        World::try_with_cells(plan, cells).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`World::with_cells`], with an error when the lattice's memory cannot be had.
+    pub fn try_with_cells(
+        plan: &Plan,
+        cells: Option<Cells>,
+    ) -> Result<World, crate::mem::AllocError> {
+        let fluid = match plan.box_size {
+            Some(size) => {
+                // A fluid-only scene starts at rest (reaching the steady profile is its test);
+                // cells start in the developed shear flow they are to be studied in.
+                let init = if cells.is_some() {
+                    InitialFlow::Couette
+                } else {
+                    InitialFlow::Rest
+                };
+                let (u, forced) = (plan.wall_speed(), cells.is_some());
+                Some(Fluid::try_new(size, &plan.fluid, u, forced, init)?)
+            }
+            None => None,
+        };
+        Ok(World {
             plan: plan.clone(),
             fluid,
             cells,
@@ -113,7 +128,7 @@ impl World {
             strain: 0.0,
             timers: None,
             coupler: Coupler::default(),
-        }
+        })
     }
 
     /// The shear stress the walls transmit, averaged over the two walls: the fluid's momentum

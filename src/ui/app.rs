@@ -144,6 +144,28 @@ pub enum Quit {
     Normal,
     /// Ctrl-C (or SIGINT): exit 130.
     Interrupt,
+    /// SIGTERM, a hang-up, or the terminal gone: exit 128 + the signal (143, 129).
+    Signal(i32),
+}
+
+impl Quit {
+    /// The exit code.
+    pub fn code(self) -> i32 {
+        match self {
+            Quit::Normal => 0,
+            Quit::Interrupt => 130,
+            Quit::Signal(s) => 128 + s,
+        }
+    }
+
+    /// The signal that ended the session, if one did.
+    pub fn signal(self) -> Option<i32> {
+        match self {
+            Quit::Normal => None,
+            Quit::Interrupt => Some(2),
+            Quit::Signal(s) => Some(s),
+        }
+    }
 }
 
 /// The workbench state.

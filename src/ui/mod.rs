@@ -8,6 +8,7 @@
 //! error, and panic (ratatui's panic hook).
 
 pub mod app;
+mod hangup;
 pub mod keys;
 pub mod view;
 
@@ -21,6 +22,7 @@ use std::time::{Duration, Instant};
 use ratatui::crossterm::event::{self, Event as TermEvent};
 
 use crate::check::Check;
+use crate::headless::signals::{SIGHUP, SIGINT};
 use crate::headless::{self, AppError, RunRequest};
 use crate::observe::Observer;
 use crate::preset::Plan;
@@ -35,13 +37,26 @@ pub const TICK: Duration = Duration::from_millis(25);
 /// Most runner events folded in per tick (keeps keys responsive under a flood of samples).
 const EVENTS_PER_TICK: usize = 10_000;
 
-/// Opens the workbench on a request's preset (with its `--set`s and `--force`) and runs it
-/// until `q` (exit code 0) or Ctrl-C (130). Either way the results of the run are written
-/// into its run folder before leaving; Ctrl-C also asks for a snapshot.
+/// Opens the workbench on a request's preset (with its `--set`s and `--force`), or on the
+/// snapshot of `--resume`, and runs it until `q` (exit code 0), Ctrl-C (130), SIGTERM (143)
+/// or a hang-up (129; also when the terminal goes away). Either way the results of the run
+/// are written into its run folder before leaving; a signal also writes a snapshot and
+/// `RESUME.txt`.
 pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
     // The preset and the stability check first: their errors do not need a terminal.
-    let plan = headless::plan_of(req)?;
-    headless::guard(&plan, req.force, true)?;
+    let (plan, resumed) = match req.resume.as_deref() {
+        Some(snap) => {
+            let mut quiet = req.clone();
+            quiet.quiet = true;
+            let (w, o) = headless::resume_world(&quiet, snap)?;
+            (w.plan.clone(), Some((w, o)))
+        }
+        None => {
+            let plan = headless::plan_of(req)?;
+            headless::guard(&plan, req.force, true)?;
+            (plan, None)
+        }
+    };
     if plan.is_stretch() {
         return Err(AppError::BadInput(
             "stretching scenes have no flow to show; run them with `rheoscope run`".into(),
@@ -52,7 +67,11 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
             "the workbench needs a terminal (stdin and stdout); `rheoscope run PRESET` runs without one".into(),
         ));
     }
-    let check = Check::of(&plan);
+    let check = if resumed.is_some() {
+        Check::of_live(&plan)
+    } else {
+        Check::of(&plan)
+    };
     let mut warnings: Vec<String> = check
         .verdicts
         .iter()
@@ -67,15 +86,19 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
         );
     }
 
-    let sigint = Arc::new(AtomicBool::new(false));
+    // Raw mode turns Ctrl-C into a key; the handlers catch SIGINT sent from elsewhere, SIGTERM
+    // and SIGHUP, which the event loop then treats like Ctrl-C (snapshot, results, exit).
+    headless::signals::install();
     let cancel = Arc::new(AtomicBool::new(false));
-    {
-        // Raw mode turns Ctrl-C into a key; this catches SIGINT sent from elsewhere, which
-        // the event loop then treats as Ctrl-C (snapshot, results, exit 130).
-        let s = sigint.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, Ordering::SeqCst));
-    }
-    let (mut session, columns, first) = Session::start(&plan, req.out.as_deref(), cancel)?;
+    let (world, observer) = match resumed {
+        Some((w, o)) => (w, Some(o)),
+        None => (
+            World::new(&plan).map_err(|e| AppError::Refused(e.to_string()))?,
+            None,
+        ),
+    };
+    let (mut session, columns, first) =
+        Session::start(&plan, world, observer, req.out.as_deref(), cancel)?;
     let mut app = App::new(
         &plan.name,
         &session.dir,
@@ -96,86 +119,89 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
     let mut terminal = match ratatui::try_init() {
         Ok(t) => t,
         Err(e) => {
-            ratatui::restore();
+            let _ = ratatui::try_restore();
             session.abandon();
             return Err(AppError::BadInput(format!("cannot open the terminal: {e}")));
         }
     };
-    let looped = event_loop(&mut terminal, &mut app, &mut session, &plan, &sigint);
+    let watch = hangup::Watch::start();
+    event_loop(&mut terminal, &mut app, &mut session);
+    watch.stop();
     let quit = app.quit.unwrap_or(Quit::Normal);
-    let finished = looped.and_then(|()| {
+    if quit.signal() != Some(SIGHUP) {
         app.state = RunState::Stopping;
         app.say(Level::Info, "stopping: writing the results…");
         let _ = terminal.draw(|f| view::render(&app, f.area(), f.buffer_mut()));
-        session.finish(quit)
-    });
+    }
+    let finished = session.finish(quit);
     drop(terminal);
-    ratatui::restore();
+    // Restoring a terminal that has gone away fails: nothing is left to restore then.
+    let _ = ratatui::try_restore();
     let notes = finished?;
     for n in &notes {
-        eprintln!("{n}");
+        note!("{n}");
     }
-    match quit {
-        Quit::Normal => {
-            eprintln!("rheoscope: results in {}", session.dir.display());
-            Ok(0)
-        }
-        Quit::Interrupt => {
-            eprintln!(
-                "rheoscope: interrupted; results so far are in {}",
-                session.dir.display()
-            );
-            Ok(130)
-        }
+    match quit.signal() {
+        None => note!("rheoscope: results in {}", session.dir.display()),
+        Some(sig) => note!(
+            "rheoscope: interrupted by {}; results so far are in {}",
+            headless::signals::name(sig),
+            session.dir.display()
+        ),
+    }
+    Ok(quit.code())
+}
+
+/// Runs the workbench until a way out is chosen (`app.quit`). A terminal that cannot be read
+/// or written any more has gone away: that ends the session as a hang-up.
+fn event_loop(terminal: &mut ratatui::DefaultTerminal, app: &mut App, session: &mut Session) {
+    if event_loop_io(terminal, app, session).is_err() {
+        app.quit = Some(Quit::Signal(SIGHUP));
     }
 }
 
-fn term_err(e: std::io::Error) -> AppError {
-    AppError::BadInput(format!("terminal: {e}"))
-}
-
-fn event_loop(
+fn event_loop_io(
     terminal: &mut ratatui::DefaultTerminal,
     app: &mut App,
     session: &mut Session,
-    plan: &Plan,
-    sigint: &AtomicBool,
-) -> Result<(), AppError> {
+) -> std::io::Result<()> {
     let mut last_draw = Instant::now() - FRAME;
     let mut redraw_now = true;
     loop {
         if redraw_now || last_draw.elapsed() >= FRAME {
-            terminal
-                .draw(|f| view::render(app, f.area(), f.buffer_mut()))
-                .map_err(term_err)?;
+            terminal.draw(|f| view::render(app, f.area(), f.buffer_mut()))?;
             last_draw = Instant::now();
             redraw_now = false;
         }
         let wait = FRAME
             .saturating_sub(last_draw.elapsed())
             .clamp(Duration::from_millis(1), TICK);
-        if event::poll(wait).map_err(term_err)? {
+        if event::poll(wait)? {
             // Everything the terminal has queued, then draw once.
             loop {
-                match event::read().map_err(term_err)? {
+                match event::read()? {
                     TermEvent::Key(k) => {
                         if let Some(a) = keys::action_of(k) {
                             let effects = app.update(a);
-                            session.carry_out(effects, app, plan);
+                            session.carry_out(effects, app);
                             redraw_now = true;
                         }
                     }
                     TermEvent::Resize(..) => redraw_now = true,
                     _ => {}
                 }
-                if app.quit.is_some() || !event::poll(Duration::ZERO).map_err(term_err)? {
+                if app.quit.is_some() || !event::poll(Duration::ZERO)? {
                     break;
                 }
             }
         }
         session.drain(app);
-        if sigint.load(Ordering::SeqCst) && app.quit.is_none() {
-            app.quit = Some(Quit::Interrupt);
+        if let (Some(sig), None) = (headless::signals::pending(), app.quit) {
+            app.quit = Some(if sig == SIGINT {
+                Quit::Interrupt
+            } else {
+                Quit::Signal(sig)
+            });
         }
         if app.quit.is_some() {
             return Ok(());
@@ -187,47 +213,70 @@ fn event_loop(
 struct Session {
     handle: Option<RunHandle>,
     outcome: Option<Outcome>,
+    /// The plan a restart (`r`) starts from.
+    plan: Plan,
     dir: PathBuf,
     out: Option<PathBuf>,
     cancel: Arc<AtomicBool>,
+    /// The run folder's lock, held while the session writes there.
+    lock: Option<crate::io::lock::RunLock>,
     /// The results of the ended run are on disk.
     written: bool,
 }
 
 impl Session {
-    /// Builds the world and starts the solver; returns the sample columns and the first frame.
+    /// Starts the solver on a world (and the observer of a resumed run); returns the sample
+    /// columns and the first frame.
     fn start(
         plan: &Plan,
+        world: World,
+        observer: Option<Observer>,
         out: Option<&Path>,
         cancel: Arc<AtomicBool>,
     ) -> Result<(Session, Vec<String>, runner::Frame), AppError> {
-        let world = World::new(plan).map_err(|e| AppError::Refused(e.to_string()))?;
         let columns = Observer::for_world(&world).columns().to_vec();
         let first = runner::frame(&world, 0);
         let dir = crate::io::run_dir(out, &plan.name)?;
+        let (lock, _took_over) = crate::io::lock::acquire(&dir)?;
         cancel.store(false, Ordering::SeqCst);
-        let handle = runner::spawn(
-            world,
-            RunOptions {
-                total_steps: plan.total_steps(),
-                cancel: cancel.clone(),
-                paused: false,
-                out_dir: dir.clone(),
-                frame_every: Some(FRAME),
-            },
-        );
+        let opts = RunOptions {
+            total_steps: plan.total_steps(),
+            cancel: cancel.clone(),
+            paused: false,
+            out_dir: dir.clone(),
+            frame_every: Some(FRAME),
+        };
+        let handle = match observer {
+            Some(o) => runner::spawn_with(world, o, opts),
+            None => runner::spawn(world, opts),
+        };
         Ok((
             Session {
                 handle: Some(handle),
                 outcome: None,
+                plan: plan.clone(),
                 dir,
                 out: out.map(Path::to_path_buf),
                 cancel,
+                lock: Some(lock),
                 written: false,
             },
             columns,
             first,
         ))
+    }
+
+    /// A new run of the session's plan from its start (`r` after the run ended): checked like
+    /// a new run, memory included, with the old run's state released first.
+    fn restart(&mut self) -> Result<(Session, runner::Frame), AppError> {
+        let plan = self.plan.clone();
+        headless::guard(&plan, false, true)?;
+        self.outcome = None;
+        self.lock = None;
+        let world = World::new(&plan).map_err(|e| AppError::Refused(e.to_string()))?;
+        let (s, _, first) =
+            Session::start(&plan, world, None, self.out.as_deref(), self.cancel.clone())?;
+        Ok((s, first))
     }
 
     /// Stops the solver without writing anything (the terminal could not be opened).
@@ -238,7 +287,7 @@ impl Session {
         }
     }
 
-    fn carry_out(&mut self, effects: Vec<Effect>, app: &mut App, plan: &Plan) {
+    fn carry_out(&mut self, effects: Vec<Effect>, app: &mut App) {
         for e in effects {
             match e {
                 Effect::Send(cmd) => match &self.handle {
@@ -259,10 +308,10 @@ impl Session {
                     if self.handle.is_some() {
                         continue;
                     }
-                    match Session::start(plan, self.out.as_deref(), self.cancel.clone()) {
-                        Ok((s, _, first)) => {
+                    match self.restart() {
+                        Ok((s, first)) => {
                             *self = s;
-                            app.respawned(&self.dir, plan.total_steps(), Some(first));
+                            app.respawned(&self.dir, self.plan.total_steps(), Some(first));
                         }
                         Err(e) => app.say(Level::Error, format!("cannot restart: {e}")),
                     }
@@ -336,18 +385,22 @@ impl Session {
         self.outcome = Some(outcome);
     }
 
-    /// Ends the run (snapshot first on an interrupt) and writes its results; returns lines
-    /// for stderr.
+    /// Ends the run (snapshot first on an interrupt or signal) and writes its results, and
+    /// for a signal `RESUME.txt`; returns lines for stderr.
     fn finish(&mut self, quit: Quit) -> Result<Vec<String>, AppError> {
         let mut notes = Vec::new();
+        let mut snapshot = None;
         if let Some(h) = self.handle.take() {
-            if quit == Quit::Interrupt {
+            if quit.signal().is_some() {
                 let _ = h.commands.send(Command::Snapshot);
             }
             let _ = h.commands.send(Command::Stop);
             for ev in h.events.iter() {
                 match ev {
-                    Event::Snapshot(p) => notes.push(format!("snapshot: {}", p.display())),
+                    Event::Snapshot(p) => {
+                        notes.push(format!("snapshot: {}", p.display()));
+                        snapshot = Some(p);
+                    }
                     Event::Error(e) => notes.push(format!("warning: {e}")),
                     Event::Finished(_) => break,
                     _ => {}
@@ -355,13 +408,18 @@ impl Session {
             }
             self.outcome = Some(h.join());
             self.written = false;
-        } else if quit == Quit::Interrupt {
+        } else if quit.signal().is_some() {
             notes.push("no snapshot: the run had already ended".into());
         }
         if let (Some(o), false) = (&self.outcome, self.written) {
             headless::write_results(&self.dir, o)?;
             self.written = true;
         }
+        if let (Some(sig), Some(snap), Some(o)) = (quit.signal(), &snapshot, &self.outcome) {
+            let cmd = headless::resume_note(&self.dir, snap, o, sig)?;
+            notes.push(format!("continue with: {cmd}"));
+        }
+        self.lock = None;
         Ok(notes)
     }
 }

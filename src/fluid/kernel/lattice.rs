@@ -1,6 +1,7 @@
 //! The padded lattice storage, its sweeps over planes, walls and populations.
 
 use super::*;
+use crate::mem::AllocError;
 
 /// Padding (in elements) added to each array so that the 19 streams of both sweeps stay apart
 /// modulo 4 KiB: a load whose address matches a pending store in the low 12 bits waits for it
@@ -133,31 +134,54 @@ pub(crate) struct Lattice<T: Real> {
 
 impl<T: Real> Lattice<T> {
     /// Zeroed storage for a `nx × ny × nz` fluid box.
+    ///
+    /// # Panics
+    /// If the memory cannot be had (the world's builder uses [`Lattice::try_new`]).
     pub fn new(nx: usize, ny: usize, nz: usize) -> Self {
+        Self::try_new(nx, ny, nz).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Zeroed storage for a `nx × ny × nz` fluid box, or an error when it cannot be had.
+    pub fn try_new(nx: usize, ny: usize, nz: usize) -> Result<Self, AllocError> {
         let size = std::mem::size_of::<T>();
-        let n = nx * ny * (nz + 2);
+        let too_big = || AllocError {
+            what: "lattice populations".into(),
+            bytes: u64::MAX,
+            cause: "more than the address space".into(),
+        };
+        let n = nx
+            .checked_mul(ny)
+            .and_then(|l| l.checked_mul(nz.checked_add(2)?))
+            .ok_or_else(too_big)?;
         let page = 4096 / size;
-        let stride = n.div_ceil(page) * page + choose_pad(nx, ny, size);
+        let stride = n
+            .div_ceil(page)
+            .checked_mul(page)
+            .and_then(|s| s.checked_add(choose_pad(nx, ny, size)))
+            .ok_or_else(too_big)?;
         // Start the arrays on a 2 MiB boundary (64 B for small lattices) and ask for transparent
         // huge pages: 19 concurrent streams through 4 KiB pages cost TLB misses.
-        let total = 19 * stride;
-        let huge = total * size >= 8 << 20;
+        let total = stride.checked_mul(19).ok_or_else(too_big)?;
+        let huge = total.saturating_mul(size) >= 8 << 20;
         let align_bytes = if huge { 2 << 20 } else { 64 };
         let align = align_bytes / size;
-        let buf = vec![T::default(); total + align];
+        let buf: Vec<T> = crate::mem::zeroed(
+            total.checked_add(align).ok_or_else(too_big)?,
+            "lattice populations",
+        )?;
         let addr = buf.as_ptr() as usize;
         let off = ((align_bytes - addr % align_bytes) % align_bytes) / size;
         if huge {
             advise_huge_pages(addr + off * size, (total * size) & !((2 << 20) - 1));
         }
-        Lattice {
+        Ok(Lattice {
             buf,
             off,
             stride,
             nx,
             ny,
             nz,
-        }
+        })
     }
 
     /// Bytes held.

@@ -52,7 +52,9 @@ use rayon::prelude::*;
 pub(crate) const LANES: usize = 8;
 
 /// Population storage type. Compute is always f64.
-pub(crate) trait Real: Copy + Send + Sync + Default + 'static {
+pub(crate) trait Real:
+    Copy + Send + Sync + Default + crate::mem::Zeroable + 'static
+{
     /// Store `f_q − w_q` instead of `f_q` (improves f32 round-off by about 20×).
     const SHIFT: bool;
     /// Widen to f64.

@@ -1,5 +1,8 @@
 //! Headless runs: the same runner the TUI uses, with a progress bar on a terminal and plain
-//! periodic lines otherwise. Ctrl-C ends the run early and keeps the results so far.
+//! periodic lines otherwise. Ctrl-C, SIGTERM and a hang-up end the run early and keep the
+//! results so far, with a snapshot and `RESUME.txt` ([`signals`]).
+
+pub mod signals;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -29,15 +32,32 @@ pub enum AppError {
     /// Stopped by a health check (exit 4).
     #[error("{0}")]
     Unstable(String),
-    /// Interrupted (exit 130); the results so far were written.
-    #[error("interrupted; results so far are in {0}")]
-    Interrupted(String),
+    /// Interrupted by a signal (exit 128 + the signal: 130 Ctrl-C, 143 SIGTERM, 129
+    /// hang-up); the snapshot and results so far were written.
+    #[error("interrupted by {}; results so far are in {dir}; continue with: {resume}", signals::name(*.signal))]
+    Interrupted {
+        /// The run folder.
+        dir: String,
+        /// The signal.
+        signal: i32,
+        /// The command that continues the run.
+        resume: String,
+    },
     /// Not an error: a scene without time stepping finished and wrote its results here (exit 0).
     #[error("results in {0}")]
     Done(String),
-    /// Writing results failed (exit 1).
+    /// Writing results failed, or the run folder is unusable or in use (exit 5).
     #[error("{0}")]
     Io(#[from] io::IoError),
+}
+
+impl From<io::snapshot::SnapshotError> for AppError {
+    fn from(e: io::snapshot::SnapshotError) -> AppError {
+        match e {
+            io::snapshot::SnapshotError::Memory { .. } => AppError::Refused(e.to_string()),
+            _ => AppError::BadInput(e.to_string()),
+        }
+    }
 }
 
 impl AppError {
@@ -47,8 +67,8 @@ impl AppError {
             AppError::Preset(_) | AppError::BadInput(_) => 2,
             AppError::Refused(_) => 3,
             AppError::Unstable(_) => 4,
-            AppError::Interrupted(_) => 130,
-            AppError::Io(_) => 1,
+            AppError::Interrupted { signal, .. } => 128 + signal,
+            AppError::Io(_) => 5,
             AppError::Done(_) => 0,
         }
     }
@@ -105,17 +125,21 @@ pub fn plan_of(req: &RunRequest) -> Result<Plan, AppError> {
 
 /// Runs the pre-run check: refuses (exit 3) unless forced, warns otherwise.
 pub fn guard(plan: &Plan, force: bool, quiet: bool) -> Result<(), AppError> {
-    let check = Check::of(plan);
+    guard_with(&Check::of(plan), plan, force, quiet)
+}
+
+/// [`guard`] with a check already made (a resumed run checks its memory as held).
+pub fn guard_with(check: &Check, plan: &Plan, force: bool, quiet: bool) -> Result<(), AppError> {
     let failures = check.failures();
     for v in &check.verdicts {
         if let (Some(w), false) = (&v.warning, quiet) {
-            eprintln!("warning: {w}");
+            note!("warning: {w}");
         }
     }
     if !failures.is_empty() {
         if force {
             for f in &failures {
-                eprintln!("warning: --force: running although {f}");
+                note!("warning: --force: running although {f}");
             }
         } else {
             return Err(AppError::Refused(format!(
@@ -141,16 +165,20 @@ pub fn write_results(dir: &Path, outcome: &Outcome) -> Result<Vec<PathBuf>, AppE
 /// same `--steps` ends exactly where the uninterrupted run would have.
 pub fn resume_world(req: &RunRequest, snapshot: &Path) -> Result<(World, Observer), AppError> {
     if !req.preset.is_empty() && !req.quiet {
-        eprintln!(
+        note!(
             "warning: preset `{}` ignored: with --resume the parameters come from the snapshot (change them with --set)",
             req.preset
         );
     }
     if req.seed.is_some() && !req.quiet {
-        eprintln!("warning: --seed ignored with --resume: the seed only shapes the start of a run");
+        note!("warning: --seed ignored with --resume: the seed only shapes the start of a run");
     }
-    let (mut world, mut observer) =
-        io::snapshot::read(snapshot).map_err(|e| AppError::BadInput(e.to_string()))?;
+    let (mut world, mut observer, notes) = io::snapshot::read_noting(snapshot)?;
+    if !req.quiet {
+        for n in notes {
+            note!("warning: {n}");
+        }
+    }
     let live = !req.overrides.is_empty();
     let mut changes = req.overrides.clone();
     if let Some(n) = req.steps {
@@ -174,7 +202,7 @@ pub fn resume_world(req: &RunRequest, snapshot: &Path) -> Result<(World, Observe
         let new = Plan::from_source(&src, &changes)?;
         let what = runner::apply_change(&mut world, &changes).map_err(|why| {
             let msg = format!("--set on a resumed run: {why}");
-            if Check::of(&new).first_failure().as_deref() == Some(why.as_str()) {
+            if Check::of_live(&new).first_failure().as_deref() == Some(why.as_str()) {
                 AppError::Refused(format!(
                     "{msg}\n(live changes are always checked; --force does not apply to them)"
                 ))
@@ -184,12 +212,12 @@ pub fn resume_world(req: &RunRequest, snapshot: &Path) -> Result<(World, Observe
         })?;
         if live {
             // The change passed the check: this prints its warnings only.
-            guard(&new, req.force, req.quiet)?;
+            guard_with(&Check::of_live(&new), &new, req.force, req.quiet)?;
         }
         if live {
             observer.restart_averages();
             if !req.quiet {
-                eprintln!("applied: {what}");
+                note!("applied: {what}");
             }
         }
     }
@@ -221,7 +249,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
                 w.cells.as_ref().and_then(|c| c.placement.as_ref()),
                 req.quiet,
             ) {
-                eprintln!("placement: {}", r.line());
+                note!("placement: {}", r.line());
             }
             (w, None)
         }
@@ -229,16 +257,14 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
     let plan = world.plan.clone();
     let total = plan.total_steps();
     let dir = io::run_dir(req.out.as_deref(), &plan.name)?;
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let c = cancel.clone();
-        // A second handler cannot be installed in one process (tests call run twice): ignore.
-        let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
+    let (_lock, took_over) = io::lock::acquire(&dir)?;
+    if let Some(t) = took_over {
+        note!("rheoscope: {t}");
     }
-    // The flag may still be set from an earlier run in this process.
-    cancel.store(false, Ordering::SeqCst);
+    let cancel = Arc::new(AtomicBool::new(false));
+    signals::install();
     if let (Some(snap), false) = (req.resume.as_deref(), req.quiet) {
-        eprintln!(
+        note!(
             "rheoscope: resuming {} from {} at step {} (strain {:.4})",
             plan.name,
             snap.display(),
@@ -247,7 +273,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         );
     }
     if !req.quiet {
-        eprintln!(
+        note!(
             "rheoscope: {} — {} steps ({}) on {:?}, results to {}",
             plan.name,
             total,
@@ -287,7 +313,18 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
     let started = Instant::now();
     let mut last_line = Instant::now();
     let timed_out = Arc::new(AtomicBool::new(false));
-    for ev in events.iter() {
+    let mut signal = None;
+    loop {
+        if let (Some(s), None) = (signals::pending(), signal) {
+            // Stop at the next step boundary; the results and a snapshot follow.
+            signal = Some(s);
+            cancel.store(true, Ordering::SeqCst);
+        }
+        let ev = match events.recv_timeout(Duration::from_millis(50)) {
+            Ok(ev) => ev,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        };
         match ev {
             Event::Progress {
                 step,
@@ -302,7 +339,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
                         "strain {strain:.3}  {steps_per_second:.0} steps/s  {mlups:.1} MLUPS"
                     ));
                 } else if !req.quiet && last_line.elapsed() > Duration::from_secs(5) {
-                    eprintln!("step {step}/{total}  strain {strain:.3}  {steps_per_second:.0} steps/s  {mlups:.1} MLUPS");
+                    note!("step {step}/{total}  strain {strain:.3}  {steps_per_second:.0} steps/s  {mlups:.1} MLUPS");
                     last_line = Instant::now();
                 }
                 if let Some(m) = req.max_seconds {
@@ -312,11 +349,11 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
                     }
                 }
             }
-            Event::Applied(w) if !req.quiet => eprintln!("applied: {w}"),
-            Event::Rejected(w) => eprintln!("rejected: {w}"),
-            Event::Snapshot(p) if !req.quiet => eprintln!("wrote {}", p.display()),
-            Event::Error(e) => eprintln!("warning: {e}"),
-            Event::Warning(w) => eprintln!("warning: {w}"),
+            Event::Applied(w) if !req.quiet => note!("applied: {w}"),
+            Event::Rejected(w) => note!("rejected: {w}"),
+            Event::Snapshot(p) if !req.quiet => note!("wrote {}", p.display()),
+            Event::Error(e) => note!("warning: {e}"),
+            Event::Warning(w) => note!("warning: {w}"),
             Event::Finished(_) => break,
             _ => {}
         }
@@ -339,7 +376,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
     files.push(snap.clone());
     if !req.quiet {
         for f in &files {
-            eprintln!("wrote {}", f.display());
+            note!("wrote {}", f.display());
         }
     }
     if outcome.reason == StopReason::Unstable {
@@ -352,9 +389,57 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         )));
     }
     if outcome.reason == StopReason::Interrupted {
-        return Err(AppError::Interrupted(dir.display().to_string()));
+        let signal = signal.or(signals::pending()).unwrap_or(signals::SIGINT);
+        let resume = resume_note(&dir, &snap, &outcome, signal)?;
+        if !req.quiet {
+            note!("wrote {}", dir.join(io::RESUME_FILE).display());
+        }
+        return Err(AppError::Interrupted {
+            dir: dir.display().to_string(),
+            signal,
+            resume,
+        });
     }
     Ok((outcome, dir))
+}
+
+/// The command that continues an interrupted run from its snapshot, also written to the run
+/// folder's `RESUME.txt`.
+pub fn resume_note(
+    dir: &Path,
+    snapshot: &Path,
+    outcome: &Outcome,
+    signal: i32,
+) -> Result<String, AppError> {
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut next = abs(dir).into_os_string();
+    next.push("-resumed");
+    let cmd = format!(
+        "rheoscope run --resume {} --out {}",
+        shell_word(&abs(snapshot).display().to_string()),
+        shell_word(&PathBuf::from(next).display().to_string())
+    );
+    let why = format!(
+        "The run stopped on {} at step {} (strain {:.4}) of {}; the snapshot and the results so far are in this folder.",
+        signals::name(signal),
+        outcome.world.step,
+        outcome.world.strain,
+        outcome.world.plan.total_steps()
+    );
+    io::write_resume(dir, &why, &cmd)?;
+    Ok(cmd)
+}
+
+/// A word for a POSIX shell: as is when it is plain, else in single quotes.
+fn shell_word(s: &str) -> String {
+    let plain = s
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c));
+    if plain && !s.is_empty() {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
 }
 
 /// A stretching scene: no time stepping, a ladder of static equilibria. Always returns an
@@ -368,7 +453,7 @@ fn run_stretch(plan: &Plan, req: &RunRequest) -> AppError {
                 .as_ref()
                 .map(|s| s.forces_pn.clone())
                 .unwrap_or_default();
-            eprintln!(
+            note!(
                 "rheoscope: {} — stretching ladder {forces:?} pN, results to {}",
                 plan.name,
                 dir.display()
@@ -379,22 +464,26 @@ fn run_stretch(plan: &Plan, req: &RunRequest) -> AppError {
         let p = io::write_summary(&dir, &summary)?;
         let plot = io::stretch::plot(&dir, &r);
         if !req.quiet {
-            eprintln!(
+            note!(
                 "{:>10} {:>12} {:>16} {:>10}",
-                "force pN", "axial um", "transverse um", "residual"
+                "force pN",
+                "axial um",
+                "transverse um",
+                "residual"
             );
             for s in &r.points {
-                eprintln!(
+                note!(
                     "{:>10.1} {:>12.3} {:>16.3} {:>10.1e}",
-                    s.force_pn, s.axial_um, s.transverse_um, s.residual
+                    s.force_pn,
+                    s.axial_um,
+                    s.transverse_um,
+                    s.residual
                 );
             }
-            eprintln!("wrote {}", p.display());
+            note!("wrote {}", p.display());
             match &plot {
-                Ok(files) => files
-                    .iter()
-                    .for_each(|f| eprintln!("wrote {}", f.display())),
-                Err(e) => eprintln!("warning: no plot: {e}"),
+                Ok(files) => files.iter().for_each(|f| note!("wrote {}", f.display())),
+                Err(e) => note!("warning: no plot: {e}"),
             }
         }
         Ok(dir)
