@@ -415,7 +415,7 @@ fn run_case(c: &mut Case, folder: &StudyFolder) -> Result<(), AppError> {
             c.message = m.split("; last good state").next().unwrap_or(&m).into();
         }
         // A stale run or an interrupted study ends the study, as elsewhere.
-        Err(e @ (AppError::BadInput(_) | AppError::Interrupted(_))) => return Err(e),
+        Err(e @ (AppError::BadInput(_) | AppError::Interrupted { .. })) => return Err(e),
         Err(e @ AppError::Refused(_)) => {
             c.outcome = "refused".into();
             c.message = e.to_string();
