@@ -396,7 +396,7 @@ with h5py.File(d + "/run.h5", "r") as f:
         assert p[c].shape == (16,), (c, p[c].shape)
     assert p["z"][0] == 0.5 and p["ux"][0] < 0 < p["ux"][15]
 with h5py.File(d + "/snapshot-000000120.h5", "r") as f:
-    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 2
+    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 3
     assert int(f.attrs["step"]) == 120
     pop = f["fluid/populations"]
     assert pop.shape == (16, 12, 16, 19) and pop.dtype == np.float64, pop.shape
