@@ -45,11 +45,12 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// Times the calibration for a plan with a fluid (None: a stretching scene).
+    /// Times the calibration for a plan with a fluid (None: a stretching scene, or cells too
+    /// large for any box, which the fit check refuses).
     pub fn calibrate(plan: &Plan) -> Option<Estimate> {
         let b = plan.box_size?;
         let started = Instant::now();
-        let cut = CutWorld::of(plan, b);
+        let cut = CutWorld::of(plan, b)?;
         let CutWorld {
             mut world,
             scale,
@@ -221,18 +222,18 @@ struct CutWorld {
 }
 
 impl CutWorld {
-    fn of(plan: &Plan, b: [usize; 3]) -> CutWorld {
+    fn of(plan: &Plan, b: [usize; 3]) -> Option<CutWorld> {
         let mut cut = plan.clone();
         // The plan's wall speed, whatever the box: the flow must stay as stable as the run's.
         cut.flow = FlowSpec::WallSpeed(plan.wall_speed());
         cut.box_size = Some(b.map(|l| l.min(64)));
         let Some(c) = plan.cells.as_ref() else {
-            return CutWorld {
-                world: World::with_cells(&cut, None),
+            return Some(CutWorld {
+                world: World::try_with_cells(&cut, None).ok()?,
                 scale: 0.0,
                 model_ms: 0.0,
                 geometry: None,
-            };
+            });
         };
         let g = CellGeometry::of(c, b, plan.seed);
         let mesh = crate::scene::cells::reference_mesh(c);
@@ -262,6 +263,12 @@ impl CutWorld {
         } else {
             0
         };
+        // A pitch beyond this many nodes is a cell of radius beyond half of it: no box fits
+        // one (the fit check says so), and there is nothing sensible to time.
+        const MAX_PITCH: usize = 4096;
+        if size.iter().any(|&l| l > MAX_PITCH) {
+            return None;
+        }
         cut.box_size = Some(size);
         let t_model = Instant::now();
         let mut cells = Cells::unplaced(c, size, k, wall_cells, plan.contact_range);
@@ -278,11 +285,11 @@ impl CutWorld {
         }
         let first_wall = (k - wall_cells) * nv;
         cells.anchors = cells.x[first_wall..].to_vec();
-        CutWorld {
-            world: World::with_cells(&cut, Some(cells)),
+        Some(CutWorld {
+            world: World::try_with_cells(&cut, Some(cells)).ok()?,
             scale: g.vertices() as f64 / (k * nv) as f64,
             model_ms,
             geometry: Some(g),
-        }
+        })
     }
 }

@@ -64,6 +64,10 @@ pub fn sig(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
     }
+    if !(1e-12..1e12).contains(&x.abs()) {
+        // Far outside any sensible range: six digits in exponent form, not hundreds of digits.
+        return format!("{x:.5e}");
+    }
     let digits = (6 - 1 - x.abs().log10().floor() as i32).max(0) as usize;
     let s = format!("{x:.digits$}");
     if s.contains('.') {

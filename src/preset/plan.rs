@@ -279,7 +279,10 @@ impl Plan {
             FlowSpec::WallSpeed(u) => u,
             FlowSpec::ShearRate(g) => g * nz / 2.0,
             FlowSpec::Ca(ca) => {
-                let c = self.cells.as_ref().expect("validated: ca needs cells");
+                // Validation refuses Ca without cells; 0 keeps a plan under validation harmless.
+                let Some(c) = self.cells.as_ref() else {
+                    return 0.0;
+                };
                 ca * c.kappa_s / (self.eta() * c.radius) * nz / 2.0
             }
         }

@@ -2,6 +2,13 @@
 
 use super::*;
 
+/// Finest mesh: n = 100 is 200 000 triangles a cell, far past any cell the lattice resolves;
+/// finer ones only exhaust the memory building the reference mesh.
+const MESH_FREQUENCY_MAX: i64 = 100;
+/// Longest box edge: a million nodes, so that the node count cannot overflow (the memory
+/// check refuses boxes long before).
+const BOX_EDGE_MAX: i64 = 1_000_000;
+
 pub(super) struct Validator {
     pub(super) lines: BTreeMap<String, usize>,
     pub(super) issues: Vec<Issue>,
@@ -175,6 +182,13 @@ impl Validator {
                     .as_array()
                     .map(|a| a.iter().filter_map(|x| x.as_integer()).collect::<Vec<_>>());
                 match a {
+                    Some(a) if a.len() == 3 && a.iter().any(|&n| n > BOX_EDGE_MAX) => {
+                        self.push(
+                            "box.size",
+                            format!("every size must be ≤ {BOX_EDGE_MAX}, found {a:?}"),
+                        );
+                        None
+                    }
                     Some(a) if a.len() == 3 && a.iter().all(|&n| n > 0) => {
                         Some([a[0] as usize, a[1] as usize, a[2] as usize])
                     }
@@ -504,7 +518,10 @@ impl Validator {
             Ok(q) => match scale {
                 Some(sc) => Some(sc.to_lattice(q)),
                 None => {
-                    self.push(key, format!("`{s}` has a unit but the preset has no [units] table (dx, rho, eta) to convert it; add one or give lattice units"));
+                    // A [units] table that failed has said so already: no error per value.
+                    if !self.issues.iter().any(|i| i.key.starts_with("units.")) {
+                        self.push(key, format!("`{s}` has a unit but the preset has no [units] table (dx, rho, eta) to convert it; add one or give lattice units"));
+                    }
                     None
                 }
             },
@@ -584,6 +601,11 @@ impl Validator {
             self.push(
                 "cells.mesh_frequency",
                 "must be ≥ 1 (20 n² triangles)".into(),
+            );
+        } else if mesh_frequency > MESH_FREQUENCY_MAX {
+            self.push(
+                "cells.mesh_frequency",
+                format!("{mesh_frequency} is too fine: at most {MESH_FREQUENCY_MAX} (200 000 triangles a cell; the paper's cells have n = 9)"),
             );
         }
         let shear_law = match t.get("shear_law").and_then(|v| v.as_str()) {
@@ -683,9 +705,16 @@ pub(super) fn type_ok(kind: &Kind, v: &Value) -> bool {
 }
 
 pub(super) fn show(v: &Value) -> String {
-    match v {
+    /// Longest value shown in a message: a huge array or string is cut, not printed whole.
+    const SHOWN: usize = 60;
+    let s = match v {
         Value::String(s) => format!("\"{s}\""),
         Value::Table(_) => "a table".into(),
+        Value::Array(a) if a.len() > 8 => format!("an array of {} values", a.len()),
         other => other.to_string(),
+    };
+    match s.char_indices().nth(SHOWN) {
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+        None => s,
     }
 }
