@@ -396,10 +396,16 @@ with h5py.File(d + "/run.h5", "r") as f:
         assert p[c].shape == (16,), (c, p[c].shape)
     assert p["z"][0] == 0.5 and p["ux"][0] < 0 < p["ux"][15]
 with h5py.File(d + "/snapshot-000000120.h5", "r") as f:
-    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 2
+    assert f.attrs["format"] == "rheoscope-snapshot" and int(f.attrs["format_version"]) == 3
     assert int(f.attrs["step"]) == 120
     pop = f["fluid/populations"]
     assert pop.shape == (16, 12, 16, 19) and pop.dtype == np.float64, pop.shape
+    # The checksum is zlib's CRC-32 of the values' little-endian bytes in C order.
+    import zlib
+    for name in ["fluid/populations", "cells/positions", "cells/reference/triangles"]:
+        ds = f[name]
+        crc = zlib.crc32(ds[:].astype(ds.dtype.newbyteorder("<")).tobytes())
+        assert int(ds.attrs["crc32"]) == crc, (name, ds.attrs["crc32"], crc)
     rho = pop[:].sum(axis=3)
     assert abs(rho.mean() - 1.0) < 1e-6, rho.mean()
     x = f["cells/positions"]
