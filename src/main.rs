@@ -263,9 +263,9 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 let v = serde_json::json!({ "check": check, "estimate": estimate, "ok": fails.is_empty() });
                 println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
             } else {
-                print!("{}", check.report(&plan));
+                print!("{}", check);
                 if let Some(e) = &estimate {
-                    print!("{}", e.report(&plan));
+                    print!("{}", e);
                 }
             }
             if fails.is_empty() {

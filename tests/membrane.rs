@@ -15,6 +15,7 @@ fn zero_params() -> MembraneParams {
         kappa_s: 0.0,
         kappa_alpha: 0.0,
         area_barrier: 0.0,
+        fold_barrier: 0.0,
         kappa_b: 0.0,
         kappa_a: 0.0,
         kappa_v: 0.0,
@@ -583,7 +584,10 @@ fn sphere_bending_energy_is_8_pi_kappa() {
     // sum √3 κ_B Σ θ². Reference: Helfrich energy of a sphere 8π κ_B (docs/model.md); the
     // geodesic triangles are not all equilateral, which leaves a discretisation offset of the
     // order of a percent: 2 %.
-    let b = BendingParams { kappa_b: 1.0 };
+    let b = BendingParams {
+        kappa_b: 1.0,
+        fold_barrier: 0.0,
+    };
     for n in [16usize, 32] {
         let m = Mesh::sphere(1.0, n);
         let e: f64 = m
@@ -986,4 +990,114 @@ fn bending_forces_fd_near_folded_edges() {
     let err = fd_error(&model, &x, 1e-6);
     println!("folded bending FD error {err:.2e}");
     assert!(err < 1e-6, "{err}");
+}
+
+/// An n = 3 sphere squashed to a thin disc and perturbed: along its rim neighbouring normals
+/// are nearly opposite, on its faces nearly parallel, so edges lie on both sides of the fold
+/// barrier's onset. Returns the shape and the smallest cos between neighbouring normals.
+fn folded_disc() -> (Mesh, Vec<[f64; 3]>, usize, f64) {
+    let reference = Mesh::sphere(1.0, 3);
+    let mut x: Vec<[f64; 3]> = reference
+        .positions
+        .iter()
+        .map(|p| [p[0], p[1], 0.02 * p[2]])
+        .collect();
+    perturb_positions(&mut x, 0.01, 13);
+    let cos: Vec<f64> = reference
+        .edges
+        .iter()
+        .map(|e| rheoscope::scene::health::facet_cos(&x, &reference.triangles, e))
+        .collect();
+    let beyond = cos.iter().filter(|&&c| c < 0.0).count();
+    let cmin = cos.iter().cloned().fold(1.0, f64::min);
+    (reference, x, beyond, cmin)
+}
+
+#[test]
+fn fold_barrier_forces_are_minus_its_energy_gradient() {
+    // Setup: the folded disc (edges beyond and below the onset, the sharpest nearly flat
+    // folded, and the switch between them crossed by the finite differences), the barrier
+    // alone and with bending. Reference and tolerance as in `forces_are_minus_energy_gradient`,
+    // with h = 1e-7: the energy of a nearly flat fold changes on the disc's thickness (0.02),
+    // where h = 1e-6 leaves a truncation error of 4e-6 of the largest force.
+    let (reference, x, beyond, cmin) = folded_disc();
+    println!("{beyond} edges beyond 90°, smallest cos {cmin:.3}");
+    assert!(
+        beyond >= 10 && cmin < -0.8,
+        "{beyond} edges beyond 90°, cos ≥ {cmin}"
+    );
+    for (name, p) in [
+        (
+            "barrier",
+            MembraneParams {
+                fold_barrier: 0.01,
+                ..zero_params()
+            },
+        ),
+        (
+            "barrier and bending",
+            MembraneParams {
+                kappa_b: 0.004,
+                fold_barrier: 0.004,
+                ..zero_params()
+            },
+        ),
+    ] {
+        let model = CellModel::new(&reference, p);
+        let err = fd_error(&model, &x, 1e-7);
+        println!("{name}: max relative FD error {err:.2e}");
+        assert!(err < 1e-6, "{name}: {err}");
+    }
+}
+
+#[test]
+fn fold_barrier_grows_without_bound_and_is_absent_below_90_degrees() {
+    // Reference: E_f(θ) = κ_f (−cos θ)²/(1 + cos θ) beyond 90°, nothing below. Its closed-form
+    // dE/dθ must match central differences of E (step 1e-6 rad on a smooth function: error
+    // ~1e-10 relative), grow strictly from 90° towards 180° and exceed any bound there,
+    // while below 90° both are exactly zero.
+    use rheoscope::membrane::bending::fold_barrier;
+    let kf = 0.004;
+    let at = |t: f64| fold_barrier(kf, t.cos(), t.sin());
+    for k in 0..=90 {
+        let t = k as f64 * std::f64::consts::FRAC_PI_2 / 90.0;
+        assert_eq!(at(t), (0.0, 0.0), "θ = {t}");
+    }
+    let mut last = 0.0;
+    for k in 1..200 {
+        let t = std::f64::consts::FRAC_PI_2 * (1.0 + k as f64 / 200.0);
+        let (_, de) = at(t);
+        let fd = (at(t + 1e-6).0 - at(t - 1e-6).0) / 2e-6;
+        assert!(
+            (de - fd).abs() <= 1e-6 * de.abs().max(1e-12),
+            "θ = {t}: {de} vs {fd}"
+        );
+        assert!(de > last, "θ = {t}: dE/dθ {de} ≤ {last}");
+        last = de;
+    }
+    assert!(at(std::f64::consts::PI - 1e-3).1 > 1e5 * kf);
+}
+
+#[test]
+fn fold_barrier_leaves_unfolded_cells_bit_for_bit() {
+    // Setup: an n = 5 RBC perturbed by 10 % of an edge: every pair of neighbouring normals
+    // stays well within 90°, so the barrier is absent and forces and energy must be the
+    // paper's law's bits. On the folded disc, the same moduli must differ.
+    let mesh = Mesh::rbc(4.0, 5);
+    let mut x = mesh.positions.clone();
+    perturb_positions(&mut x, 0.1 * mesh.mean_edge_length(), 3);
+    let d = MembraneParams::default();
+    let with = MembraneParams {
+        fold_barrier: 0.004,
+        ..d
+    };
+    let bits = |p: MembraneParams, m: &Mesh, x: &[[f64; 3]]| {
+        let (f, e) = forces_of(&CellModel::new(m, p), x);
+        let mut b: Vec<u64> = f.iter().flatten().map(|v| v.to_bits()).collect();
+        b.push(e.to_bits());
+        b
+    };
+    assert_eq!(bits(d, &mesh, &x), bits(with, &mesh, &x));
+    let (disc, y, _, _) = folded_disc();
+    assert_ne!(bits(d, &disc, &y), bits(with, &disc, &y));
 }

@@ -1,6 +1,6 @@
 //! The cost estimate: a calibration of `World::step` on a cut-down world of the plan.
 
-use std::fmt::Write as _;
+use std::fmt::{self, Write as _};
 use std::time::Instant;
 
 use super::CellGeometry;
@@ -42,6 +42,9 @@ pub struct Estimate {
     pub calibration_seconds: f64,
     /// Threads of the pool the calibration ran in (the run's).
     pub threads: usize,
+    /// Whether the plan has cells (the report then lists the cell stages).
+    #[serde(skip)]
+    pub has_cells: bool,
 }
 
 impl Estimate {
@@ -140,32 +143,34 @@ impl Estimate {
             calibration_box: cal,
             calibration_seconds: started.elapsed().as_secs_f64(),
             threads: rayon::current_num_threads(),
+            has_cells: plan.cells.is_some(),
         })
     }
+}
 
-    /// The lines `rheoscope check` prints.
-    pub fn report(&self, plan: &Plan) -> String {
-        let mut s = String::new();
-        let _ = writeln!(
+/// The lines `rheoscope check` prints.
+impl fmt::Display for Estimate {
+    fn fmt(&self, s: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
             s,
             "cost (calibrated just now on this machine, {} threads, {:.2} s; scales with the machine's load):",
             self.threads, self.calibration_seconds
-        );
+        )?;
         let mut stages = format!("membrane {:.3}", self.membrane_ms);
         if self.placement_steps.is_some() {
             let _ = write!(stages, ", contact {:.3}", self.contact_ms);
         }
-        if plan.cells.is_some() {
+        if self.has_cells {
             let _ = write!(stages, ", spread {:.3}", self.spread_ms);
         }
         let _ = write!(stages, ", fluid {:.3}", self.fluid_ms);
-        if plan.cells.is_some() {
+        if self.has_cells {
             let _ = write!(stages, ", interpolate+advect {:.3}", self.interpolate_ms);
         }
-        if plan.cells.is_none() {
+        if !self.has_cells {
             stages = format!("fluid {:.3}", self.fluid_ms);
         }
-        let _ = writeln!(
+        writeln!(
             s,
             "  ms per step   {:.3} (thirds of the calibration: {:.3} to {:.3}; {stages}; fluid timed on {}x{}x{})",
             self.ms_per_step,
@@ -174,26 +179,26 @@ impl Estimate {
             self.calibration_box[0],
             self.calibration_box[1],
             self.calibration_box[2]
-        );
-        let _ = writeln!(
+        )?;
+        writeln!(
             s,
             "  run           {} steps: {} (stepping only)",
             self.steps,
             duration(self.run_seconds)
-        );
+        )?;
         if let (Some(n), Some(t), Some(tmax)) = (
             self.placement_steps,
             self.placement_seconds,
             self.placement_seconds_max,
         ) {
-            let _ = writeln!(
+            writeln!(
                 s,
                 "  placement     about {n} relaxation steps: {} (up to {} if growth stalls to the step cap)",
                 duration(t),
                 duration(tmax)
-            );
+            )?;
         }
-        s
+        Ok(())
     }
 }
 

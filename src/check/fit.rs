@@ -217,6 +217,7 @@ pub(super) fn fit_verdicts(
                         surface: plan.contact_surface,
                         kernel: plan.kernel,
                         area_barrier: c.area_barrier,
+                        fold_barrier: c.fold_barrier,
                     },
                 ));
             }

@@ -26,6 +26,8 @@ pub(super) struct DenseNumerics {
     pub kernel: u8,
     /// The collapse barrier's modulus.
     pub area_barrier: f64,
+    /// The fold barrier's modulus.
+    pub fold_barrier: f64,
 }
 
 /// Settings of dense suspensions measured to stop before 20 strain units: biconcave cells of
@@ -66,6 +68,7 @@ pub(super) fn coarse_suspension_verdict(
             let ways: Vec<&str> = [
                 (n.kernel < 3, "coupling.kernel = \"phi3\" (φ2 blew up at strain 1.3)"),
                 (n.area_barrier <= 0.0, "cells.area_barrier = 0.05 (without it a triangle collapsed at 2.3)"),
+                (n.fold_barrier <= 0.0, "cells.fold_barrier = κ_B (without it a crease folded at 2.5)"),
                 (!n.surface, "contact.surface = true (without it membranes pass through each other)"),
             ]
             .iter()

@@ -47,6 +47,9 @@ pub struct Verdict {
 /// Derived numbers and verdicts for a plan.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Check {
+    /// The report's first lines: the preset, where it came from, its description.
+    #[serde(skip)]
+    pub title: String,
     /// (name, value, unit or meaning) rows for display.
     pub derived: Vec<(String, String)>,
     /// The criteria.
@@ -233,7 +236,12 @@ impl Check {
                 fit: false,
             });
         }
+        let mut title = format!("preset {} ({})", plan.name, plan.origin);
+        if !plan.description.is_empty() {
+            title += &format!("\n  {}", plan.description);
+        }
         Check {
+            title,
             derived,
             verdicts,
             unmapped,

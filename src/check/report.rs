@@ -1,61 +1,56 @@
 //! The report `rheoscope check` prints, and its number formatting.
 
-use std::fmt::Write as _;
+use std::fmt;
 
 use super::Check;
-use crate::preset::Plan;
 
-impl Check {
-    /// The report `rheoscope check` prints.
-    pub fn report(&self, plan: &Plan) -> String {
-        let mut s = String::new();
-        let _ = writeln!(s, "preset {} ({})", plan.name, plan.origin);
-        if !plan.description.is_empty() {
-            let _ = writeln!(s, "  {}", plan.description);
-        }
+/// The report `rheoscope check` prints.
+impl fmt::Display for Check {
+    fn fmt(&self, s: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(s, "{}", self.title)?;
         let w = self.derived.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
         for (k, v) in &self.derived {
-            let _ = writeln!(s, "  {k:<w$}  {v}");
+            writeln!(s, "  {k:<w$}  {v}")?;
         }
         let parts: Vec<String> = self
             .memory
             .iter()
             .map(|(k, b)| format!("{k} {:.1}", b / 1e6))
             .collect();
-        let _ = writeln!(
+        writeln!(
             s,
             "  {:<w$}  {:.1} MB ({})",
             "memory",
             self.memory_bytes / 1e6,
             parts.join(", ")
-        );
+        )?;
         for (title, fit) in [("stability:", false), ("fit:", true)] {
             if self.verdicts.iter().any(|v| v.fit == fit) {
-                let _ = writeln!(s, "{title}");
+                writeln!(s, "{title}")?;
             }
             for v in self.verdicts.iter().filter(|v| v.fit == fit) {
                 let mark = if v.ok { "ok  " } else { "FAIL" };
-                let _ = writeln!(
+                writeln!(
                     s,
                     "  {mark} {:<16} {} (limit {})",
                     v.name,
                     sig(v.value),
                     v.limit
-                );
+                )?;
                 if let Some(wn) = &v.warning {
-                    let _ = writeln!(s, "       warning: {wn}");
+                    writeln!(s, "       warning: {wn}")?;
                 }
                 if !v.ok {
-                    let _ = writeln!(s, "       way out: {}", v.way_out);
+                    writeln!(s, "       way out: {}", v.way_out)?;
                 }
             }
             if !fit {
                 for u in &self.unmapped {
-                    let _ = writeln!(s, "  --   {u}: not mapped (no measured limit)");
+                    writeln!(s, "  --   {u}: not mapped (no measured limit)")?;
                 }
             }
         }
-        s
+        Ok(())
     }
 }
 

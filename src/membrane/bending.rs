@@ -33,11 +33,16 @@ pub struct BendingParams {
     /// Bending modulus κ_B (energy; lattice units, or pN·µm = 1e-18 J in the stretch scene).
     /// Default 0.004 (the paper's soft cell). Resists changes of the dihedral angles.
     pub kappa_b: f64,
+    /// Modulus κ_f of the fold barrier (energy; [`fold_barrier`]). Default 0, the paper's law.
+    pub fold_barrier: f64,
 }
 
 impl Default for BendingParams {
     fn default() -> Self {
-        BendingParams { kappa_b: 0.004 }
+        BendingParams {
+            kappa_b: 0.004,
+            fold_barrier: 0.0,
+        }
     }
 }
 
@@ -46,8 +51,35 @@ impl BendingParams {
     #[inline(always)]
     pub fn edge_energy(&self, theta: f64, theta_eq: f64) -> f64 {
         let d = wrap_angle(theta - theta_eq);
-        3f64.sqrt() * self.kappa_b * d * d
+        let fold = if self.fold_barrier != 0.0 {
+            fold_barrier(self.fold_barrier, theta.cos(), theta.sin()).0
+        } else {
+            0.0
+        };
+        3f64.sqrt() * self.kappa_b * d * d + fold
     }
+}
+
+/// cos θ below which the fold barrier acts: neighbouring normals more than 90° apart.
+pub const FOLD_BARRIER_ONSET: f64 = 0.0;
+
+/// The fold barrier of one edge with cos θ = `c`, sin θ = `s`: (energy, dE/dθ).
+///
+/// E_f = κ_f (c_f − c)²/(1 + c) for c < c_f = [`FOLD_BARRIER_ONSET`], nothing above. The
+/// quadratic bending energy gives a crease a finite cost up to θ = π; this one grows without
+/// bound as the facets fold onto each other, and is exactly absent where normals stay within
+/// 90° of each other (the paper's law, bit for bit). dE/dθ = κ_f d (2w + d) sin θ / w² with
+/// d = c_f − c, w = 1 + c (floored at 1e-12 so that a flat fold gives a large, finite force).
+#[inline(always)]
+pub fn fold_barrier(kf: f64, c: f64, s: f64) -> (f64, f64) {
+    if !(c < FOLD_BARRIER_ONSET) {
+        return (0.0, 0.0);
+    }
+    let d = FOLD_BARRIER_ONSET - c;
+    let w = (1.0 + c).max(1e-12);
+    let iw = 1.0 / w;
+    let e = kf * d * d * iw;
+    (e, kf * d * (2.0 * w + d) * iw * iw * s)
 }
 
 /// atan2(y, x) in (−π, π], accurate to about one ulp, without the libm call: the hot bending

@@ -47,6 +47,7 @@ pub fn params_from_si(
         kappa_s: kappa_s * 1e6,
         kappa_alpha: kappa_alpha * 1e6,
         area_barrier: 0.0,
+        fold_barrier: 0.0,
         kappa_b: kappa_b * 1e18,
         kappa_a: kappa_a * 1e6,
         kappa_v,

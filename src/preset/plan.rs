@@ -80,6 +80,10 @@ pub struct CellsPlan {
     pub area_barrier: f64,
     /// Bending modulus κ_B. Default 0.004.
     pub kappa_b: f64,
+    /// Barrier against folds (normals of neighbouring facets more than 90° apart). Default 0
+    /// (the paper's law).
+    #[serde(default)]
+    pub fold_barrier: f64,
     /// Global area penalty κ_A. Default 1.
     pub kappa_a: f64,
     /// Volume penalty κ_V. Default 1.

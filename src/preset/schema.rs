@@ -104,6 +104,7 @@ pub const KEYS: &[KeySpec] = &[
     k("cells", "kappa_alpha", Kind::Quantity(Dim::TENSION)),
     k("cells", "area_barrier", Kind::Quantity(Dim::TENSION)),
     k("cells", "kappa_b", Kind::Quantity(Dim::ENERGY)),
+    k("cells", "fold_barrier", Kind::Quantity(Dim::ENERGY)),
     k("cells", "kappa_a", Kind::Quantity(Dim::TENSION)),
     k("cells", "kappa_v", Kind::Quantity(Dim::PRESSURE)),
     k("cells", "orientation", Kind::Orientation),

@@ -616,6 +616,7 @@ impl Validator {
         let kappa_alpha = q("kappa_alpha", Dim::TENSION, 1.0, self);
         let area_barrier = q("area_barrier", Dim::TENSION, 0.0, self);
         let kappa_b = q("kappa_b", Dim::ENERGY, 0.004, self);
+        let fold_barrier = q("fold_barrier", Dim::ENERGY, 0.0, self);
         let kappa_a = q("kappa_a", Dim::TENSION, 1.0, self);
         let kappa_v = q("kappa_v", Dim::PRESSURE, 1.0, self);
         let wall_spring = q("wall_spring", Dim::TENSION, 0.1, self);
@@ -624,6 +625,7 @@ impl Validator {
             ("kappa_alpha", kappa_alpha),
             ("area_barrier", area_barrier),
             ("kappa_b", kappa_b),
+            ("fold_barrier", fold_barrier),
             ("kappa_a", kappa_a),
             ("kappa_v", kappa_v),
             ("wall_spring", wall_spring),
@@ -672,6 +674,7 @@ impl Validator {
             kappa_alpha,
             area_barrier,
             kappa_b,
+            fold_barrier,
             kappa_a,
             kappa_v,
             orientation,

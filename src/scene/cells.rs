@@ -71,6 +71,7 @@ pub fn membrane_params(c: &CellsPlan) -> MembraneParams {
         kappa_alpha: c.kappa_alpha,
         area_barrier: c.area_barrier,
         kappa_b: c.kappa_b,
+        fold_barrier: c.fold_barrier,
         kappa_a: c.kappa_a,
         kappa_v: c.kappa_v,
     }

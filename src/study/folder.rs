@@ -9,7 +9,7 @@ use crate::headless::AppError;
 /// The version of the studies' results. Bump it whenever a code change can change a run's
 /// results (numerics, observables, defaults, a study's runs or their settings): finished runs
 /// of another version are then stale, and a study refuses to mix them in.
-pub const RESULTS_VERSION: u32 = 1;
+pub const RESULTS_VERSION: u32 = 2;
 
 /// The study folder's stamp.
 pub const STUDY_FILE: &str = "study.json";

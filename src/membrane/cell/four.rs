@@ -4,7 +4,7 @@
 //! transposes and every lane busy. The three sweeps are those of `CellModel::forces`, operation
 //! for operation and summed in the same lane order, so every cell gets the bits it gets alone.
 
-use super::{area_bend_terms, corner_forces, CellModel, ShearLaw, LANES};
+use super::{area_bend_terms, corner_forces, fold_terms, CellModel, ShearLaw, LANES};
 use crate::membrane::mesh::{cross_f, dot_f, sub};
 use crate::membrane::real::{Real, V4};
 use crate::membrane::shear::{triangle_stress, StrainEnergy};
@@ -131,6 +131,12 @@ impl CellModel {
                 for c in 0..4 {
                     e[c] += eb[c];
                 }
+                if p.fold_barrier != 0.0 {
+                    let ef = self.fold_sweep4(s);
+                    for c in 0..4 {
+                        e[c] += ef[c];
+                    }
+                }
             }
             let es = match p.shear_law {
                 ShearLaw::Skalak => self.force_sweep4(&p.skalak(), on, s, tension, pressure),
@@ -212,6 +218,27 @@ impl CellModel {
             }
         }
         [0, 1, 2, 3].map(|c| lane_total(&acc, c))
+    }
+
+    /// Sweep 2b of `fold_sweep`, lane by lane with its scalar arithmetic (the barrier acts on
+    /// few edges, so there is nothing to vectorise): each cell's fold-barrier energy.
+    fn fold_sweep4(&self, s: &mut Scratch4) -> [f64; 4] {
+        let kf = self.params.fold_barrier;
+        let [va, vb, ta, tb] = &self.edge_v;
+        let mut out = [0.0; 4];
+        for j in 0..self.slot_cos.len() {
+            let e = sub(s.xs[vb[j] as usize], s.xs[va[j] as usize]);
+            let (t1, t2) = (ta[j] as usize, tb[j] as usize);
+            let (n1, n2) = (s.nrm[t1], s.nrm[t2]);
+            let rr = s.rn[t1] * s.rn[t2];
+            for (c, o) in out.iter_mut().enumerate() {
+                let lane = |v: [V4; 3]| [v[0].0[c], v[1].0[c], v[2].0[c]];
+                let (en, dq) = fold_terms(kf, lane(e), lane(n1), lane(n2), rr.0[c]);
+                *o += en;
+                s.q[j].0[c] += dq;
+            }
+        }
+        out
     }
 
     /// Sweep 3 of `force_sweep` (its formulas are documented there), the terms chosen by `on`

@@ -23,8 +23,8 @@
 
 use super::area::AreaParams;
 use super::bending::{
-    angle_diff, dihedral_angle, BendingParams, ANGLE_SMALL_C, ANGLE_SMALL_T, ANGLE_XS_RANGE,
-    ATAN_MOREBITS, ATAN_P, ATAN_Q,
+    angle_diff, dihedral_angle, fold_barrier, BendingParams, ANGLE_SMALL_C, ANGLE_SMALL_T,
+    ANGLE_XS_RANGE, ATAN_MOREBITS, ATAN_P, ATAN_Q, FOLD_BARRIER_ONSET,
 };
 use super::mesh::{cross_f, dot_f, sub, Mesh};
 use super::neohookean::NeoHookeanParams;

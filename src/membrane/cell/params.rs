@@ -30,6 +30,9 @@ pub struct MembraneParams {
     pub area_barrier: f64,
     /// Bending modulus κ_B (energy). Default 0.004.
     pub kappa_b: f64,
+    /// Modulus of the barrier against folds (energy; acts on edges whose facets' normals are
+    /// more than 90° apart, `bending::fold_barrier`). Default 0, the paper's law.
+    pub fold_barrier: f64,
     /// Global area modulus κ_A (energy per area). Default 1.
     pub kappa_a: f64,
     /// Global volume modulus κ_V (energy per volume). Default 1.
@@ -44,6 +47,7 @@ impl Default for MembraneParams {
             kappa_alpha: 1.0,
             area_barrier: 0.0,
             kappa_b: 0.004,
+            fold_barrier: 0.0,
             kappa_a: 1.0,
             kappa_v: 1.0,
         }
@@ -77,6 +81,7 @@ impl MembraneParams {
     pub fn bending(&self) -> BendingParams {
         BendingParams {
             kappa_b: self.kappa_b,
+            fold_barrier: self.fold_barrier,
         }
     }
     /// The global area parameters.

@@ -55,6 +55,9 @@ impl CellModel {
             let (mut energy, tension, pressure) = self.penalties(a, v);
             if on[3] {
                 energy += self.bending_sweep(x, s);
+                if p.fold_barrier != 0.0 {
+                    energy += self.fold_sweep(x, s);
+                }
             }
             energy += match p.shear_law {
                 ShearLaw::Skalak => self.force_sweep_any(&p.skalak(), on, x, s, tension, pressure),
@@ -77,7 +80,7 @@ impl CellModel {
             p.shear_active(),
             p.kappa_a != 0.0,
             p.kappa_v != 0.0,
-            p.kappa_b != 0.0,
+            p.kappa_b != 0.0 || p.fold_barrier != 0.0,
         ]
     }
 
@@ -202,6 +205,29 @@ impl CellModel {
             self.bending_portable(x, s, r, kb, &mut acc);
         }
         acc.iter().sum()
+    }
+
+    /// Sweep 2b: the fold barrier of every edge slot, its dE/dθ/|e| added to q; returns its
+    /// energy (summed in slot order, as `four` does per lane).
+    pub(super) fn fold_sweep(&self, x: &[Acc], s: &mut Scratch) -> f64 {
+        let kf = self.params.fold_barrier;
+        let [va, vb, ta, tb] = &self.edge_v;
+        let mut energy = 0.0;
+        for j in 0..self.slot_cos.len() {
+            let (xa, xb) = (x[va[j] as usize].0, x[vb[j] as usize].0);
+            let (t1, t2) = (ta[j] as usize, tb[j] as usize);
+            let (n1, n2) = (s.nrm[t1].0, s.nrm[t2].0);
+            let (e, dq) = fold_terms(
+                kf,
+                [xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]],
+                [n1[0], n1[1], n1[2]],
+                [n2[0], n2[1], n2[2]],
+                s.rn[t1] * s.rn[t2],
+            );
+            energy += e;
+            s.q[j] += dq;
+        }
+        energy
     }
 
     /// The portable bending loop over the edge slots `slots`, energies added into `acc`.
@@ -422,7 +448,7 @@ impl CellModel {
                 out.shear += r[3] * w;
             }
         }
-        if p.kappa_b != 0.0 {
+        if p.kappa_b != 0.0 || p.fold_barrier != 0.0 {
             let b = p.bending();
             for (e, &th0) in self.edges.iter().zip(self.theta_eq.iter()) {
                 let th = dihedral_angle(
@@ -441,6 +467,21 @@ impl CellModel {
     pub fn energy(&self, x: &[[f64; 3]]) -> f64 {
         self.energies(x).total()
     }
+}
+
+/// The fold barrier of one edge slot with edge vector `e`, normals `n1`, `n2` (N = e1 × e2)
+/// and `rr` = 1/(|N1| |N2|): (energy, its addition to q = (dE/dθ)/|e|). Zero, with no
+/// division, on edges below the onset.
+#[inline(always)]
+pub(super) fn fold_terms(kf: f64, e: [f64; 3], n1: [f64; 3], n2: [f64; 3], rr: f64) -> (f64, f64) {
+    let c = dot_f(n1, n2) * rr;
+    if !(c < FOLD_BARRIER_ONSET) {
+        return (0.0, 0.0);
+    }
+    let il = 1.0 / dot_f(e, e).sqrt();
+    let sin = dot_f(cross_f(n1, n2), e) * il * rr;
+    let (energy, de) = fold_barrier(kf, c, sin);
+    (energy, de * il)
 }
 
 /// The area and bending terms of one triangle's force coefficients (formulas in

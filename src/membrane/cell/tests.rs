@@ -107,6 +107,10 @@ fn four_cells_side_by_side_match_one_by_one() {
     for c in 0..6 {
         let mut p = mesh.positions.clone();
         perturb_positions(&mut p, 0.15 * mesh.mean_edge_length(), 40 + c);
+        if c % 2 == 1 {
+            // Squashed flat, so that rim edges fold past the fold barrier's onset.
+            p.iter_mut().for_each(|v| v[2] *= 0.05);
+        }
         x.extend(p);
     }
     let f_start: Vec<[f64; 3]> = (0..x.len())
@@ -135,6 +139,16 @@ fn four_cells_side_by_side_match_one_by_one() {
             kappa_s: 0.0,
             kappa_alpha: 0.0,
             kappa_a: 0.0,
+            ..d
+        },
+        MembraneParams {
+            fold_barrier: 0.004,
+            area_barrier: 0.05,
+            ..d
+        },
+        MembraneParams {
+            kappa_b: 0.0,
+            fold_barrier: 0.004,
             ..d
         },
     ];
