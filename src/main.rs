@@ -125,9 +125,78 @@ enum Cmd {
         /// Run again the runs in --out made by another results version (instead of refusing)
         #[arg(long)]
         rerun_stale: bool,
+        /// `single-cell` only: three Ca of the coarse default cell for 4 strain units (seconds; a smoke test of the machinery)
+        #[arg(long, conflicts_with_all = ["quick", "medium"])]
+        tiny: bool,
+        /// Write plan.json, study.sbatch and collect.sbatch for a Slurm job array (nothing runs)
+        #[arg(long, conflicts_with_all = ["task", "collect", "jobs"])]
+        slurm: bool,
+        #[command(flatten)]
+        cluster: SlurmArgs,
+        /// Run task I of the plan in --out (default: SLURM_ARRAY_TASK_ID)
+        #[arg(long, num_args = 0..=1, value_name = "I", conflicts_with_all = ["collect", "jobs"])]
+        task: Option<Option<usize>>,
+        /// Build the tables from the plan's finished runs in --out; exit 6 while some are not
+        #[arg(long, conflicts_with = "jobs")]
+        collect: bool,
+        /// Run this many runs at once on this machine, the cores split between them
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// List the built-in presets
     Presets,
+}
+
+/// The flags of `study --slurm`.
+#[derive(Args, Clone)]
+struct SlurmArgs {
+    /// --slurm: the partition
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    /// --slurm: the account to charge
+    #[arg(long, requires = "slurm")]
+    account: Option<String>,
+    /// --slurm: the quality of service
+    #[arg(long, requires = "slurm")]
+    qos: Option<String>,
+    /// --slurm: a node feature that pins the CPU type the binary was built for
+    #[arg(long, requires = "slurm")]
+    constraint: Option<String>,
+    /// --slurm: runs of similar cost per array element, run one after another
+    #[arg(long, requires = "slurm", default_value_t = 1)]
+    runs_per_task: usize,
+    /// --slurm: at most this many array elements run at once (the array's %M)
+    #[arg(long, requires = "slurm")]
+    max_running: Option<usize>,
+    /// --slurm: the time limit is the estimate times this
+    #[arg(long, requires = "slurm", default_value_t = 1.5)]
+    time_margin: f64,
+    /// --slurm: the longest time limit to ask for (minutes, HH:MM:SS or D-HH:MM:SS); longer runs go on over requeues
+    #[arg(long, requires = "slurm", default_value = "1-00:00:00")]
+    time_max: String,
+    /// --slurm: cores per array element (default: from the box size)
+    #[arg(long, requires = "slurm")]
+    cpus_per_task: Option<usize>,
+    /// --slurm: submit the array and its collect job with sbatch
+    #[arg(long, requires = "slurm")]
+    submit: bool,
+}
+
+impl SlurmArgs {
+    fn options(self) -> Result<rheoscope::study::slurm::SlurmOptions, AppError> {
+        Ok(rheoscope::study::slurm::SlurmOptions {
+            time_max_minutes: rheoscope::study::slurm::script::parse_time(&self.time_max)?,
+            partition: self.partition,
+            account: self.account,
+            qos: self.qos,
+            constraint: self.constraint,
+            runs_per_task: self.runs_per_task,
+            max_running: self.max_running,
+            time_margin: self.time_margin,
+            cpus: self.cpus_per_task,
+            submit: self.submit,
+        })
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -248,6 +317,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 quiet,
                 max_seconds: None,
                 resume,
+                threads: None,
             })
         }
         Some(Cmd::Check {
@@ -387,21 +457,46 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             out,
             yes,
             rerun_stale,
+            tiny,
+            slurm,
+            cluster,
+            task,
+            collect,
+            jobs,
         }) => {
-            use rheoscope::study::paper::Mode;
-            if medium && name != "paper" {
-                return Err(AppError::BadInput(format!(
-                    "--medium applies to `study paper` only; `study {name}` has --quick and its full version"
-                )));
+            use rheoscope::study::slurm;
+            for (given, flag, study) in [
+                (medium, "--medium", "paper"),
+                (tiny, "--tiny", "single-cell"),
+            ] {
+                if given && name != study {
+                    return Err(AppError::BadInput(format!(
+                        "{flag} applies to `study {study}` only; `study {name}` has --quick and its full version"
+                    )));
+                }
             }
-            let mode = match (quick, medium) {
-                (true, _) => Mode::Quick,
-                (_, true) => Mode::Medium,
-                _ => Mode::Full,
+            let mode = match (quick, medium, tiny) {
+                (true, _, _) => "quick",
+                (_, true, _) => "medium",
+                (_, _, true) => "tiny",
+                _ => "full",
             };
+            slurm::check_mode(&name, mode)?;
+            if task.is_some() || collect {
+                let out = out.ok_or_else(|| {
+                    AppError::BadInput(
+                        "--task and --collect need the study folder: give --out DIR (where --slurm wrote plan.json)"
+                            .into(),
+                    )
+                })?;
+                return match task {
+                    Some(i) => slurm::task(&name, i, &out),
+                    None => slurm::collect(&name, &out),
+                };
+            }
             let suffix = match mode {
-                Mode::Full => String::new(),
-                m => format!("-{}", m.name()),
+                "full" => String::new(),
+                m => format!("-{m}"),
             };
             let out = out.unwrap_or_else(|| {
                 PathBuf::from("output").join(format!(
@@ -409,21 +504,16 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                     rheoscope::io::utc_stamp()
                 ))
             });
-            match name.as_str() {
-                "single-cell" => {
-                    rheoscope::study::single_cell(quick, rerun_stale, &out).map(|_| ())
-                }
-                "stability" => {
-                    rheoscope::study::stability::stability(quick, rerun_stale, &out).map(|_| ())
-                }
-                "paper" => rheoscope::study::paper::paper(mode, yes, rerun_stale, &out).map(|_| ()),
-                "error-vs-time" => {
-                    rheoscope::study::error_vs_time::error_vs_time(quick, rerun_stale, &out)
-                        .map(|_| ())
-                }
-                _ => Err(AppError::BadInput(format!(
-                    "no study `{name}`; available: single-cell, stability, paper, error-vs-time"
-                ))),
+            if slurm {
+                let opts = cluster.options()?;
+                return slurm::slurm(&name, mode, rerun_stale, &out, &opts).map(|_| ());
+            }
+            match jobs {
+                Some(0) => Err(AppError::BadInput(
+                    "--jobs takes a whole number of at least 1".into(),
+                )),
+                Some(n) => slurm::run_jobs(&name, mode, n, yes, rerun_stale, &out),
+                None => slurm::run_named(&name, mode, yes, rerun_stale, &out),
             }
         }
         Some(Cmd::Presets) => {

@@ -33,7 +33,7 @@ pub enum AppError {
     #[error("{0}")]
     Unstable(String),
     /// Interrupted by a signal (exit 128 + the signal: 130 Ctrl-C, 143 SIGTERM, 129
-    /// hang-up); the snapshot and results so far were written.
+    /// hang-up, 138 SIGUSR1); the snapshot and results so far were written.
     #[error("interrupted by {}; results so far are in {dir}; continue with: {resume}", signals::name(*.signal))]
     Interrupted {
         /// The run folder.
@@ -49,6 +49,10 @@ pub enum AppError {
     /// Writing results failed, or the run folder is unusable or in use (exit 5).
     #[error("{0}")]
     Io(#[from] io::IoError),
+    /// A study's tables were written from the runs that have finished, but some have not
+    /// (exit 6); the message lists them.
+    #[error("{0}")]
+    Partial(String),
 }
 
 impl From<io::snapshot::SnapshotError> for AppError {
@@ -69,6 +73,7 @@ impl AppError {
             AppError::Unstable(_) => 4,
             AppError::Interrupted { signal, .. } => 128 + signal,
             AppError::Io(_) => 5,
+            AppError::Partial(_) => 6,
             AppError::Done(_) => 0,
         }
     }
@@ -97,6 +102,8 @@ pub struct RunRequest {
     pub max_seconds: Option<f64>,
     /// `--resume FILE`: continue from a snapshot (the preset is then ignored).
     pub resume: Option<PathBuf>,
+    /// Threads of the run's own pool (None: the process's global pool).
+    pub threads: Option<usize>,
 }
 
 /// Loads the plan of a request, applying `--steps`, `--strain` and `--seed`.
@@ -294,11 +301,26 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
     };
     let (commands, crx) = std::sync::mpsc::channel();
     let (etx, events) = std::sync::mpsc::channel();
+    let pool = match req.threads {
+        Some(n) => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .map_err(|e| AppError::BadInput(format!("cannot start {n} threads: {e}")))?,
+        ),
+        None => None,
+    };
     let solver = std::thread::Builder::new()
         .name("solver".into())
-        .spawn(move || match observer {
-            Some(o) => runner::run_loop_with(world, o, opts, crx, etx),
-            None => runner::run_loop(world, opts, crx, etx),
+        .spawn(move || {
+            let go = move || match observer {
+                Some(o) => runner::run_loop_with(world, o, opts, crx, etx),
+                None => runner::run_loop(world, opts, crx, etx),
+            };
+            match pool {
+                Some(p) => p.install(go),
+                None => go(),
+            }
         })
         .map_err(|e| AppError::BadInput(format!("cannot start the solver thread: {e}")))?;
     let tty = std::io::stderr().is_terminal();
@@ -431,7 +453,7 @@ pub fn resume_note(
 }
 
 /// A word for a POSIX shell: as is when it is plain, else in single quotes.
-fn shell_word(s: &str) -> String {
+pub fn shell_word(s: &str) -> String {
     let plain = s
         .chars()
         .all(|c| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c));

@@ -1,6 +1,8 @@
 //! The run folder's lock: `rheoscope.lock` names the process id and host of the run writing
-//! into the folder, so a second run given the same `--out` is refused. A lock whose process
-//! is gone (same host, no such process) is stale and taken over.
+//! into the folder, and under Slurm its job id, so a second run given the same `--out` is
+//! refused. A lock is stale and taken over when its process is gone (same host, no such
+//! process), or when it names this very Slurm job (a requeued job's earlier life is over), or a
+//! Slurm job that `squeue` no longer lists as running.
 
 use std::fs;
 use std::io::Write;
@@ -32,18 +34,80 @@ pub fn host() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// The owner a lock file names: (pid, host).
-fn owner(text: &str) -> Option<(u32, String)> {
-    let mut pid = None;
-    let mut host = None;
+/// This process's Slurm job (`<array job>_<task>` for an array element), if it is one.
+pub fn slurm_job() -> Option<String> {
+    let var = |k: &str| std::env::var(k).ok().filter(|v| !v.trim().is_empty());
+    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
+        (Some(a), Some(t)) => Some(format!("{a}_{t}")),
+        _ => var("SLURM_JOB_ID"),
+    }
+}
+
+/// The owner a lock file names.
+#[derive(Debug, PartialEq)]
+struct Owner {
+    pid: u32,
+    host: String,
+    job: Option<String>,
+}
+
+fn owner(text: &str) -> Option<Owner> {
+    let (mut pid, mut host, mut job) = (None, None, None);
     for l in text.lines() {
         if let Some(v) = l.strip_prefix("pid ") {
             pid = v.trim().parse().ok();
         } else if let Some(v) = l.strip_prefix("host ") {
             host = Some(v.trim().to_string());
+        } else if let Some(v) = l.strip_prefix("job ") {
+            job = Some(v.trim().to_string());
         }
     }
-    Some((pid?, host?))
+    Some(Owner {
+        pid: pid?,
+        host: host?,
+        job,
+    })
+}
+
+/// Whether Slurm still runs `job`: None when `squeue` cannot tell (not installed, no
+/// controller), so that a lock is never taken from a job that may be alive.
+fn slurm_running(job: &str) -> Option<bool> {
+    let out = std::process::Command::new("squeue")
+        .args(["-h", "-o", "%T", "-j", job])
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        // squeue refuses the id of a job it has forgotten: finished long ago.
+        let err = String::from_utf8_lossy(&out.stderr);
+        return err.contains("Invalid job id").then_some(false);
+    }
+    let state = String::from_utf8_lossy(&out.stdout);
+    Some(state.lines().any(|l| {
+        matches!(
+            l.trim(),
+            "RUNNING" | "COMPLETING" | "SUSPENDED" | "CONFIGURING" | "STOPPED" | "SIGNALING"
+        )
+    }))
+}
+
+/// Why the lock of `o` is stale, or None when its owner may be alive.
+fn stale_reason(o: &Owner) -> Option<String> {
+    if o.host == host() && !alive(o.pid) {
+        return Some(format!("of process {}, which is gone", o.pid));
+    }
+    let job = o.job.as_deref()?;
+    if slurm_job().as_deref() == Some(job) {
+        return Some(format!(
+            "of an earlier run of this Slurm job {job} (process {} on {})",
+            o.pid, o.host
+        ));
+    }
+    (slurm_running(job) == Some(false)).then(|| {
+        format!(
+            "of Slurm job {job} (process {} on {}), which no longer runs",
+            o.pid, o.host
+        )
+    })
 }
 
 fn alive(pid: u32) -> bool {
@@ -54,7 +118,10 @@ fn alive(pid: u32) -> bool {
 /// saying so. A live owner is an error naming it (exit 5).
 pub fn acquire(dir: &Path) -> Result<(RunLock, Option<String>), IoError> {
     let path = dir.join(FILE);
-    let me = format!("pid {}\nhost {}\n", std::process::id(), host());
+    let mut me = format!("pid {}\nhost {}\n", std::process::id(), host());
+    if let Some(job) = slurm_job() {
+        me.push_str(&format!("job {job}\n"));
+    }
     let mut note = None;
     for _ in 0..2 {
         match fs::OpenOptions::new()
@@ -71,16 +138,21 @@ pub fn acquire(dir: &Path) -> Result<(RunLock, Option<String>), IoError> {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                 let text = fs::read_to_string(&path).unwrap_or_default();
                 match owner(&text) {
-                    Some((pid, h)) if h == host() && !alive(pid) => {
-                        note = Some(format!(
-                            "took over the stale lock {} of process {pid}, which is gone",
-                            path.display()
-                        ));
-                        fs::remove_file(&path).map_err(|e| super::io_err(&path, e))?;
-                    }
-                    Some((pid, h)) => {
-                        return Err(occupied(&path, &format!("process {pid} on host {h}")))
-                    }
+                    Some(o) => match stale_reason(&o) {
+                        Some(why) => {
+                            note =
+                                Some(format!("took over the stale lock {} {why}", path.display()));
+                            fs::remove_file(&path).map_err(|e| super::io_err(&path, e))?;
+                        }
+                        None => {
+                            let job = o
+                                .job
+                                .map(|j| format!(" (Slurm job {j})"))
+                                .unwrap_or_default();
+                            let who = format!("process {} on host {}{job}", o.pid, o.host);
+                            return Err(occupied(&path, &who));
+                        }
+                    },
                     None => return Err(occupied(&path, "an unreadable owner")),
                 }
             }

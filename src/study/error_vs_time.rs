@@ -19,7 +19,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use super::{quick_or_full, run_or_resume, StudyFolder, StudyRun};
+use super::{exec, quick_or_full, run_or_resume, Exec, Source, StudyFolder, StudyRun};
 use crate::fluid::{
     equilibrium, nu_from_tau, Collision, Fluid, FluidParams, InitialFlow, Precision,
 };
@@ -423,6 +423,10 @@ fn run_or_read(
     };
     match run_or_resume(folder, &req, None) {
         Ok(StudyRun {
+            source: Source::Missing,
+            ..
+        }) => Ok(Err(NOT_FINISHED.into())),
+        Ok(StudyRun {
             health_stop: Some(why),
             ..
         }) => Ok(Err(why)),
@@ -486,8 +490,24 @@ fn size_of(s: &serde_json::Value) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// The note of a rung that is planned or not finished when collected.
+const NOT_FINISHED: &str = "not finished";
+
 fn failed(case: &str, setting: String, why: String) -> Row {
+    if why == NOT_FINISHED {
+        return Row {
+            note: NOT_FINISHED.into(),
+            ..failed_row(case, setting)
+        };
+    }
     eprintln!("study error-vs-time: {case} {setting} failed: {why}");
+    Row {
+        note: format!("failed: {}", why.lines().next().unwrap_or("")),
+        ..failed_row(case, setting)
+    }
+}
+
+fn failed_row(case: &str, setting: String) -> Row {
     Row {
         case: case.into(),
         setting,
@@ -498,7 +518,7 @@ fn failed(case: &str, setting: String, why: String) -> Row {
         extra: f64::NAN,
         theta: f64::NAN,
         updates: f64::NAN,
-        note: format!("failed: {}", why.lines().next().unwrap_or("")),
+        note: String::new(),
     }
 }
 
@@ -509,7 +529,13 @@ pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<R
     let folder = StudyFolder::open(out, "error-vs-time", quick_or_full(quick), rerun_stale)?;
     let mut rows = Vec::new();
     let nu = nu_from_tau(SHEAR_WAVE_TAU);
-    for s in &lad.shear_wave {
+    // The shear-wave rungs leave no run folder: they are run when the table is made.
+    let shear_wave_rungs = if exec() == Exec::Plan {
+        &[][..]
+    } else {
+        &lad.shear_wave[..]
+    };
+    for s in shear_wave_rungs {
         let label = s.label("shear-wave");
         let (nu_fit, wall, updates) = shear_wave(s);
         eprintln!("study error-vs-time: shear-wave {label}: ν = {nu_fit:.6} ({wall:.2} s)");
@@ -590,6 +616,9 @@ pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<R
         }
     }
     rows.extend(rbc);
+    if exec() == Exec::Plan {
+        return Ok(rows);
+    }
     write_outputs(out, &lad, &rows)?;
     Ok(rows)
 }

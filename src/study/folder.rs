@@ -116,14 +116,26 @@ impl StudyFolder {
         }
         std::fs::create_dir_all(out)
             .map_err(|e| AppError::BadInput(format!("cannot create {}: {e}", out.display())))?;
-        let text = serde_json::to_string_pretty(&stamp(name, mode)).expect("JSON");
-        crate::io::write_atomic(&path, text.as_bytes())?;
+        // Unchanged stamps are not rewritten: the tasks of a job array open one folder at once.
+        let new = stamp(name, mode);
+        if old.as_ref() != Some(&new) {
+            let text = serde_json::to_string_pretty(&new).expect("JSON");
+            crate::io::write_atomic(&path, text.as_bytes())?;
+        }
         Ok(StudyFolder {
             out: out.to_path_buf(),
             name: name.into(),
             mode: mode.into(),
             rerun_stale,
         })
+    }
+
+    /// Whether a run folder is stamped with this results version (its results may be read).
+    pub fn is_current(&self, dir: &Path) -> bool {
+        read_json(&dir.join(RUN_STAMP))
+            .ok()
+            .flatten()
+            .is_some_and(|o| o["results_version"] == RESULTS_VERSION)
     }
 
     /// Checks a run folder's stamp before it is read, resumed or run. A folder with files but

@@ -5,10 +5,11 @@ pub mod error_vs_time;
 pub mod folder;
 pub mod paper;
 pub mod resume;
+pub mod slurm;
 pub mod stability;
 
 pub use folder::{quick_or_full, StudyFolder, RESULTS_VERSION};
-pub use resume::{run_or_resume, Source, StudyRun};
+pub use resume::{exec, run_or_resume, with_exec, Exec, Source, StudyRun};
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -74,7 +75,28 @@ pub struct SingleCellSweep {
     pub warmup: f64,
 }
 
+/// The single-cell study's modes: `quick`, `full`, and `tiny` (three Ca, the coarse default
+/// cell for four strain units: seconds, a smoke test of the machinery, not of the physics).
+pub const SINGLE_CELL_MODES: [&str; 3] = ["quick", "full", "tiny"];
+
 impl SingleCellSweep {
+    /// The sweep of a mode in [`SINGLE_CELL_MODES`].
+    pub fn of_mode(mode: &str) -> SingleCellSweep {
+        match mode {
+            "tiny" => SingleCellSweep {
+                ca: vec![0.05, 0.2, 0.5],
+                radius: 4.0,
+                mesh_frequency: 4,
+                size: [24, 16, 24],
+                kappa_s: 0.02,
+                re_max: 0.15,
+                strain: 4.0,
+                warmup: 1.0,
+            },
+            m => SingleCellSweep::new(m == "quick"),
+        }
+    }
+
     /// The quick version (r = 6, n = 6, a 36×24×36 box: minutes here) or the paper's resolution
     /// (r = 9, n = 9 in 64×48×64, the `single-cell-ca*` presets' setup).
     pub fn new(quick: bool) -> SingleCellSweep {
@@ -150,16 +172,27 @@ pub fn single_cell(
     rerun_stale: bool,
     out: &Path,
 ) -> Result<Vec<SingleCellPoint>, AppError> {
-    let sweep = SingleCellSweep::new(quick);
-    let folder = StudyFolder::open(out, "single-cell", quick_or_full(quick), rerun_stale)?;
+    single_cell_in(quick_or_full(quick), rerun_stale, out)
+}
+
+/// [`single_cell`] in a mode of [`SINGLE_CELL_MODES`].
+pub fn single_cell_in(
+    mode: &str,
+    rerun_stale: bool,
+    out: &Path,
+) -> Result<Vec<SingleCellPoint>, AppError> {
+    let sweep = SingleCellSweep::of_mode(mode);
+    let folder = StudyFolder::open(out, "single-cell", mode, rerun_stale)?;
     let mut points = Vec::new();
     for &ca in &sweep.ca {
         let dir: PathBuf = out.join(format!("ca{ca}"));
-        eprintln!(
-            "study single-cell: Ca = {ca} (τ = {:.3}) → {}",
-            sweep.tau(ca),
-            dir.display()
-        );
+        if exec() == Exec::Run {
+            eprintln!(
+                "study single-cell: Ca = {ca} (τ = {:.3}) → {}",
+                sweep.tau(ca),
+                dir.display()
+            );
+        }
         let req = RunRequest {
             preset: "single-cell".into(),
             overrides: sweep.overrides(ca),
@@ -168,6 +201,9 @@ pub fn single_cell(
             ..Default::default()
         };
         let run = run_or_resume(&folder, &req, None)?;
+        if run.source == Source::Missing {
+            continue;
+        }
         if let Some(why) = run.health_stop {
             return Err(AppError::Unstable(format!(
                 "{why}; results so far in {}",
@@ -191,6 +227,9 @@ pub fn single_cell(
             volume_drift_max: get_f(&s, "volume_drift_max"),
             wall_seconds: get_f(&s, "wall_seconds").unwrap_or(0.0),
         });
+    }
+    if exec() == Exec::Plan {
+        return Ok(points);
     }
     let opt =
         |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into());

@@ -1,8 +1,10 @@
 //! One run of a study, whatever state its folder is in: a finished (or health-stopped) run is
 //! read, a run that was killed or interrupted goes on from its newest snapshot, and a new one is
 //! run with periodic snapshots, so that a killed study loses at most about ten minutes of
-//! stepping. Every study runs its runs through [`run_or_resume`].
+//! stepping. Every study runs its runs through [`run_or_resume`], which also lets a study be
+//! planned (its runs listed, none run) or collected (finished runs read, the rest skipped).
 
+use std::cell::{Cell, RefCell};
 use std::path::{Path, PathBuf};
 
 use super::folder::StudyFolder;
@@ -26,9 +28,52 @@ pub fn snapshot_every(ms_per_step: f64) -> u64 {
     steps.max(SNAPSHOT_MIN_STEPS)
 }
 
+/// How [`run_or_resume`] treats the runs of a study on this thread.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Exec {
+    /// Read, resume or run each run (the default).
+    #[default]
+    Run,
+    /// Record each run's request and run nothing: the study's plan.
+    Plan,
+    /// Read the runs that have finished, skip the others: the study's tables so far.
+    Collect,
+}
+
+/// A run recorded while planning, with the caller's cost estimate.
+#[derive(Clone, Debug)]
+pub struct Recorded {
+    /// The request, its `out` the run folder.
+    pub req: RunRequest,
+    /// The ms per step the study passed (None: `check`'s calibration).
+    pub ms_per_step: Option<f64>,
+}
+
+thread_local! {
+    static EXEC: Cell<Exec> = const { Cell::new(Exec::Run) };
+    static RECORDED: RefCell<Vec<Recorded>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` (a study) with its runs treated as `exec` says; returns its result and the runs it
+/// asked for (recorded in [`Exec::Plan`] only).
+pub fn with_exec<R>(exec: Exec, f: impl FnOnce() -> R) -> (R, Vec<Recorded>) {
+    let old = EXEC.replace(exec);
+    RECORDED.take();
+    let r = f();
+    EXEC.set(old);
+    (r, RECORDED.take())
+}
+
+/// How runs are treated on this thread now.
+pub fn exec() -> Exec {
+    EXEC.get()
+}
+
 /// Where a study run's results came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Source {
+    /// Not there: planned, or not finished when collected (summary is null).
+    Missing,
     /// Its folder held a finished (or health-stopped) run.
     Read,
     /// Run from the start.
@@ -90,7 +135,27 @@ pub fn run_or_resume(
     let dir = req.out.clone().ok_or_else(|| {
         AppError::BadInput("a study run needs its run folder (RunRequest.out)".into())
     })?;
-    folder.claim_run(&dir)?;
+    let missing = StudyRun {
+        summary: serde_json::Value::Null,
+        health_stop: None,
+        source: Source::Missing,
+    };
+    match exec() {
+        Exec::Plan => {
+            RECORDED.with_borrow_mut(|r| {
+                r.push(Recorded {
+                    req: req.clone(),
+                    ms_per_step,
+                })
+            });
+            return Ok(missing);
+        }
+        Exec::Collect if !folder.is_current(&dir) => return Ok(missing),
+        _ => {}
+    }
+    if exec() == Exec::Run {
+        folder.claim_run(&dir)?;
+    }
     if let Some(sm) = read_summary(&dir) {
         if sm["stop_reason"] == "completed" {
             return Ok(StudyRun {
@@ -107,6 +172,9 @@ pub fn run_or_resume(
                 source: Source::Read,
             });
         }
+    }
+    if exec() == Exec::Collect {
+        return Ok(missing);
     }
     let (run, source) = match newest_snapshot(&dir) {
         Some((step, snap)) => {
@@ -127,6 +195,7 @@ pub fn run_or_resume(
                 quiet: req.quiet,
                 max_seconds: None,
                 resume: Some(snap),
+                threads: req.threads,
             };
             (run, Source::Resumed(step))
         }

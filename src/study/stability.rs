@@ -31,7 +31,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use super::{quick_or_full, run_or_resume, StudyFolder, StudyRun};
+use super::{exec, quick_or_full, run_or_resume, Exec, Source, StudyFolder, StudyRun};
 use crate::headless::{AppError, RunRequest};
 use crate::preset::{parse_value, Override};
 pub use crate::stability_map::mesh_edge;
@@ -379,6 +379,9 @@ fn step_of(msg: &str) -> Option<u64> {
         .ok()
 }
 
+/// The outcome of a case that is planned or not finished when collected.
+const MISSING: &str = "missing";
+
 fn run_case(c: &mut Case, folder: &StudyFolder) -> Result<(), AppError> {
     let req = RunRequest {
         preset: c.preset.into(),
@@ -392,6 +395,10 @@ fn run_case(c: &mut Case, folder: &StudyFolder) -> Result<(), AppError> {
     let res = run_or_resume(folder, &req, None);
     c.wall_seconds = t0.elapsed().as_secs_f64();
     match res {
+        Ok(StudyRun {
+            source: Source::Missing,
+            ..
+        }) => c.outcome = MISSING.into(),
         Ok(StudyRun {
             health_stop: None,
             summary,
@@ -619,6 +626,9 @@ pub fn stability(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Case>
     let n = all.len();
     for (i, c) in all.iter_mut().enumerate() {
         run_case(c, &folder)?;
+        if c.outcome == MISSING {
+            continue;
+        }
         eprintln!(
             "study stability [{}/{n}] {:<28} {:<8} step {:>5}  {:.1} s  {}",
             i + 1,
@@ -629,6 +639,12 @@ pub fn stability(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Case>
             c.message.chars().take(90).collect::<String>()
         );
     }
+    if exec() == Exec::Plan {
+        return Ok(all);
+    }
+    // A collected study's table holds the cases that have finished.
+    let complete = all.iter().all(|c| c.outcome != MISSING);
+    all.retain(|c| c.outcome != MISSING);
     let mut csv = String::from("case,sweep,tau,collision,wall_speed,kappa_s,kappa_alpha,kappa_b,kernel,mesh_frequency,edge,eta,ca,ks_inertial,ka_inertial,kb_over_edge2,ks_over_eta_edge,ka_over_eta_edge,outcome,step,message,wall_seconds,preset,seed,kappa_a,kappa_v,wall_spring,strain\n");
     for c in &all {
         let _ = writeln!(
@@ -751,7 +767,7 @@ pub fn stability(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<Case>
     crate::io::write_atomic(&out.join("stability.csv"), csv.as_bytes())?;
     crate::io::write_atomic(&out.join("stability.md"), md.as_bytes())?;
     crate::io::write_atomic(&out.join("stability.toml"), toml.as_bytes())?;
-    if !quick && Path::new("data").is_dir() && Path::new("Cargo.toml").is_file() {
+    if complete && !quick && Path::new("data").is_dir() && Path::new("Cargo.toml").is_file() {
         crate::io::write_atomic(Path::new("data/stability.toml"), toml.as_bytes())?;
         eprintln!("wrote data/stability.toml (rebuild to compile it into `check`)");
     }

@@ -22,7 +22,7 @@ pub use run::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::{jeffery, run_or_resume, SingleCellSweep, StudyFolder, RBC_ASPECT};
+use super::{jeffery, run_or_resume, Exec, SingleCellSweep, Source, StudyFolder, RBC_ASPECT};
 use crate::headless::{AppError, RunRequest};
 use crate::io::plot::{Line, Panel, Style};
 use crate::preset::{parse_value, Override};

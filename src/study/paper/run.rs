@@ -96,35 +96,50 @@ pub fn paper(mode: Mode, yes: bool, rerun_stale: bool, out: &Path) -> Result<Vec
     let sweep = PaperSweep::new(mode);
     let folder = StudyFolder::open(out, "paper", mode.name(), rerun_stale)?;
     let runs = sweep.runs();
-    let cost = plan_and_cost(&sweep, &runs)?;
-    crate::io::write_atomic(&out.join("plan.md"), cost.text.as_bytes())?;
-    print!("{}", cost.text);
-    if mode == Mode::Full && !yes {
+    let exec = crate::study::exec();
+    // Collecting reads finished runs only: no cost basis needed.
+    let cost = match exec {
+        Exec::Collect => Cost {
+            ms_per_step: vec![0.0; sweep.series.len()],
+            hours: 0.0,
+            text: String::new(),
+        },
+        _ => plan_and_cost(&sweep, &runs)?,
+    };
+    if exec != Exec::Collect {
+        crate::io::write_atomic(&out.join("plan.md"), cost.text.as_bytes())?;
+        print!("{}", cost.text);
+    }
+    if mode == Mode::Full && !yes && exec == Exec::Run {
         println!(
             "\nNot run: this is the paper's full setup. Add --yes to run it, or --medium or --quick for a smaller version."
         );
         return Ok(Vec::new());
     }
-    println!(
-        "\nRunning {} runs, ≈ {:.0} hours; a killed study goes on from its runs' last snapshots when started again with the same --out.",
-        runs.len(),
-        cost.hours
-    );
+    if exec == Exec::Run {
+        println!(
+            "\nRunning {} runs, ≈ {:.0} hours; a killed study goes on from its runs' last snapshots when started again with the same --out.",
+            runs.len(),
+            cost.hours
+        );
+    }
     let mut rows = Vec::new();
     for (k, r) in runs.iter().enumerate() {
         let s = &sweep.series[r.series];
         let dir: PathBuf = out.join(&r.folder);
-        eprintln!(
-            "study paper: [{}/{}] {} Ca = {} seed {} (τ = {:.3}, {} steps) → {}",
-            k + 1,
-            runs.len(),
-            s.label,
-            r.ca,
-            r.seed,
-            r.tau,
-            r.steps,
-            dir.display()
-        );
+        if exec == Exec::Run {
+            eprintln!(
+                "study paper: [{}/{}] {} Ca = {} seed {} (τ = {:.3}, {} steps) → {}",
+                k + 1,
+                runs.len(),
+                s.label,
+                r.ca,
+                r.seed,
+                r.tau,
+                r.steps,
+                dir.display()
+            );
+        }
         let req = RunRequest {
             preset: s.preset.clone(),
             overrides: r.overrides.clone(),
@@ -136,6 +151,9 @@ pub fn paper(mode: Mode, yes: bool, rerun_stale: bool, out: &Path) -> Result<Vec
         // A health stop loses the rest of one run, not the study: its averages up to the last
         // good state are kept and marked.
         let run = run_or_resume(&folder, &req, Some(cost.ms_per_step[r.series]))?;
+        if run.source == Source::Missing {
+            continue;
+        }
         let status = match &run.health_stop {
             None => "completed".to_string(),
             Some(why) => {
@@ -197,6 +215,9 @@ pub fn paper(mode: Mode, yes: bool, rerun_stale: bool, out: &Path) -> Result<Vec
             status,
         };
         rows.push(row);
+    }
+    if exec == Exec::Plan {
+        return Ok(rows);
     }
     write_csv(out, &rows)?;
     let md = report(&sweep, &rows);
