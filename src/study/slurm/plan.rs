@@ -38,7 +38,8 @@ pub struct PlannedRun {
     pub ms_per_step: Option<f64>,
     /// Time steps of the run.
     pub total_steps: u64,
-    /// Core-hours from `check`'s calibration on the planning machine, packing included.
+    /// Core-hours on the planning machine, packing included: the study's own ms per step where
+    /// it has one, else `check`'s calibration.
     pub core_hours: f64,
     /// Memory the run needs (MiB), from `check`.
     pub memory_mib: u64,
@@ -126,9 +127,11 @@ fn cost_key(req: &RunRequest) -> String {
     key
 }
 
-/// Cost (core-hours) and memory (MiB) of one run, calibrated once per cost class.
+/// Steps, cost (core-hours) and memory (MiB) of one run: `check`'s calibration, once per cost
+/// class, for the packing and, unless the study gave its own (`ms_per_step`), the stepping.
 fn estimate(
     req: &RunRequest,
+    ms_per_step: Option<f64>,
     cache: &mut HashMap<String, Option<(f64, f64, usize)>>,
 ) -> Result<(u64, f64, u64), AppError> {
     let plan = headless::plan_of(req)?;
@@ -140,7 +143,10 @@ fn estimate(
     let steps = plan.total_steps();
     // A scene without a fluid (stretching) is costed as a minute.
     let core_hours = match *est {
-        Some((ms, pack, threads)) => (ms * steps as f64 / 1e3 + pack) * threads as f64 / 3600.0,
+        Some((ms, pack, threads)) => {
+            let ms = ms_per_step.filter(|m| *m > 0.0).unwrap_or(ms);
+            (ms * steps as f64 / 1e3 + pack) * threads as f64 / 3600.0
+        }
         None => 1.0 / 60.0,
     };
     Ok((steps, core_hours, (memory / (1 << 20) as f64).ceil() as u64))
@@ -199,7 +205,8 @@ impl PlanFile {
                     ))
                 })?
                 .to_string();
-            let (total_steps, core_hours, memory_mib) = estimate(&r.req, &mut cache)?;
+            let (total_steps, core_hours, memory_mib) =
+                estimate(&r.req, r.ms_per_step, &mut cache)?;
             nodes = nodes.max(headless::plan_of(&r.req)?.nodes());
             runs.push(PlannedRun {
                 folder,

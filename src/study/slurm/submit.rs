@@ -100,7 +100,7 @@ fn print_summary(plan: &PlanFile, o: &SlurmOptions, r: &Resources, path: &Path) 
         }
     );
     println!(
-        "cost: {} to {} per run, {} in total (check's calibration on this machine, packing included, without the margin ×{})",
+        "cost: {} to {} per run, {} in total (on this machine as loaded now: the study's own estimate or check's calibration, packing included; without the margin ×{})",
         core_time(lo),
         core_time(hi),
         core_time(r.core_hours),
