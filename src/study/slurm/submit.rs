@@ -108,11 +108,13 @@ fn print_summary(plan: &PlanFile, o: &SlurmOptions, r: &Resources, path: &Path) 
     );
 }
 
+/// Runs the submit line's two steps, stopping at the first that fails.
 fn submit(line: &str) -> Result<(), AppError> {
+    let steps = line.replacen(" && ", "\n", 1);
     let st = std::process::Command::new("bash")
         .args([
             "-c",
-            &format!("set -e; {line}; echo \"submitted array job $jid\""),
+            &format!("set -e\n{steps}\necho \"submitted array job $jid\""),
         ])
         .status()
         .map_err(|e| AppError::BadInput(format!("cannot run bash to submit: {e}")))?;
