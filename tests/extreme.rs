@@ -324,8 +324,8 @@ fn hematocrit_70_percent_is_refused() {
 /// Settings measured to stop early are warned by `check` (exit 0: short runs finish), with
 /// their cause: r = 6 with wall layers (stopped within 8 strain units at 35 %), and r = 9 at
 /// the paper's 65 % between the wall layers (stopped within 2.5 strain units), naming each
-/// remedy the plan leaves out (φ3, the collapse barrier, vertex–surface contact) and saying so
-/// when it uses them all. 45 % at r = 9 (which lasts) is not warned.
+/// remedy the plan leaves out (φ3, the collapse and fold barriers, vertex–surface contact),
+/// and saying that 20 strain units are not shown yet when it uses them all. 45 % at r = 9 (which lasts) is not warned.
 #[test]
 fn dense_settings_measured_to_fail_are_warned() {
     let (c, e) = check_preset(
@@ -337,7 +337,7 @@ fn dense_settings_measured_to_fail_are_warned() {
     let stop = "between the wall layers, r = 9 suspensions were measured to stop";
     let (c, e) = check_preset("medium-ht65-s", &[]);
     assert_eq!(c, Some(0), "{e}");
-    assert!(e.contains(stop) && e.contains("no setting tried"), "{e}");
+    assert!(e.contains("not yet shown to last 20 strain units"), "{e}");
     let (_, e) = check_preset("medium-ht65-s", &["coupling.kernel=\"phi2\""]);
     assert!(
         e.contains(stop) && e.contains("coupling.kernel = \"phi3\""),
@@ -351,6 +351,11 @@ fn dense_settings_measured_to_fail_are_warned() {
     assert!(e.contains("contact.surface = true"), "{e}");
     let (_, e) = check_preset("medium-ht65-s", &["cells.area_barrier=0"]);
     assert!(e.contains("cells.area_barrier = 0.05"), "{e}");
+    let (_, e) = check_preset("medium-ht65-s", &["cells.fold_barrier=0"]);
+    assert!(
+        e.contains(stop) && e.contains("cells.fold_barrier = κ_B"),
+        "{e}"
+    );
     let (_, e) = check_preset("medium-ht45-s", &[]);
     assert!(!e.contains("warning"), "{e}");
 }
