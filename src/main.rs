@@ -44,6 +44,9 @@ enum Cmd {
         /// Continue from a snapshot (snapshot-<step>.h5)
         #[arg(long, value_name = "FILE")]
         resume: Option<PathBuf>,
+        /// Minutes of wall time between autosave snapshots (default 5; 0: none)
+        #[arg(long, value_name = "MINUTES")]
+        autosave: Option<f64>,
     },
     /// A headless run
     Run {
@@ -207,15 +210,17 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             common,
             force,
             resume,
+            autosave,
         }) => {
             // The workbench says where the results went; 130 after Ctrl-C.
-            let code = rheoscope::ui::run_tui(&RunRequest {
+            let req = RunRequest {
                 preset: preset.unwrap_or_else(|| DEFAULT_PRESET.into()),
                 overrides: overrides(&common)?,
                 force,
                 resume,
                 ..Default::default()
-            })?;
+            };
+            let code = rheoscope::ui::run_workbench(&req, autosave)?;
             if code != 0 {
                 std::process::exit(code);
             }

@@ -14,7 +14,9 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::style::Color;
 use ratatui::Terminal;
 
+use rheoscope::observe::sweep::SweepPoint;
 use rheoscope::observe::Sample;
+use rheoscope::preset::SweepParam;
 use rheoscope::runner::{Command, Event, Frame, ParamsView};
 use rheoscope::ui::app::{App, ColorMode, Effect, Param, Quit, RunState};
 use rheoscope::ui::keys::{action_of, Action, KEYMAP};
@@ -70,6 +72,7 @@ fn frame(step: u64, strain: f64, shear_rate: f64) -> Frame {
         n_cells: 1,
         outline: outline(0.35),
         params: params(shear_rate),
+        sweep: None,
     }
 }
 
@@ -321,7 +324,18 @@ fn keys_map_to_actions() {
             key(KeyCode::Char('c'), KeyModifiers::CONTROL),
             Some(Action::Interrupt),
         ),
-        (key(KeyCode::Char('x'), n), None),
+        (key(KeyCode::Char('p'), n), Some(Action::TogglePhase)),
+        (key(KeyCode::Char('w'), n), Some(Action::SweepUp)),
+        (
+            key(KeyCode::Char('W'), KeyModifiers::SHIFT),
+            Some(Action::SweepDown),
+        ),
+        (key(KeyCode::Char('+'), n), Some(Action::MorePoints)),
+        (key(KeyCode::Char('='), n), Some(Action::MorePoints)),
+        (key(KeyCode::Char('-'), n), Some(Action::FewerPoints)),
+        (key(KeyCode::Char('x'), n), Some(Action::StopSweep)),
+        (key(KeyCode::Char('o'), n), Some(Action::OpenPicker)),
+        (key(KeyCode::Char('z'), n), None),
         (key(KeyCode::Right, KeyModifiers::CONTROL), None),
     ];
     for (k, want) in cases {
@@ -448,10 +462,7 @@ fn actions_make_commands_and_values_show_only_once_applied() {
         app.update(Action::Export)[..],
         [Effect::Send(Command::Export)]
     ));
-    assert!(matches!(
-        app.update(Action::Restart)[..],
-        [Effect::Send(Command::Restart)]
-    ));
+    assert!(matches!(app.update(Action::Restart)[..], [Effect::Rebuild]));
     app.on_event(Event::Restarted);
     assert!(app.samples.is_empty() && app.change_points.is_empty());
 
@@ -785,4 +796,485 @@ fn tui_without_a_terminal_checks_the_preset_then_refuses() {
     let (code, err) = run(&["tui", unstable]);
     assert_eq!(code, Some(3), "{err}");
     assert!(err.contains("--force"), "{err}");
+}
+
+/// A tmux session running `script` in `dir`, its socket named after `tag` and the test's pid.
+fn tmux_in(tag: &str) -> Tmux {
+    Tmux {
+        socket: format!("rheoscope-{tag}-{}", std::process::id()),
+    }
+}
+
+/// The first number after `prefix` on the screen.
+fn number_after(screen: &str, prefix: &str) -> Option<u64> {
+    let at = screen.find(prefix)? + prefix.len();
+    let digits: String = screen[at..]
+        .chars()
+        .skip_while(|c| *c == ' ')
+        .take_while(|c| c.is_ascii_digit())
+        .collect();
+    digits.parse().ok()
+}
+
+/// The files of the one run folder under `dir/output`.
+fn run_files(dir: &Path) -> (PathBuf, Vec<String>) {
+    let runs: Vec<PathBuf> = std::fs::read_dir(dir.join("output"))
+        .expect("output folder")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    let files = std::fs::read_dir(&runs[0])
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    (runs[0].clone(), files)
+}
+
+/// Packing the cells runs off the UI thread: while a suspension is packed for a restart the
+/// solver goes on (the step count grows), the packing's clock counts, the help opens and
+/// closes; the restart then lands; and `q` while a second restart is being packed exits at
+/// once, with the terminal restored and the results written.
+#[test]
+fn tmux_restart_of_a_suspension_keeps_the_screen_live_and_q_quits_mid_packing() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-restart-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && '{bin}' tui suspension-ht45 --set run.strain=500 --autosave 0; echo EXIT=$?; sleep 60",
+        dir.display()
+    );
+    let tmux = tmux_in("restart");
+    tmux.start(&script);
+    tmux.wait_for("the first run", 120, |c| {
+        c.contains("running") && c.contains("ω̄/γ̇") && c.contains("cell 1/")
+    });
+    tmux.keys("r");
+    let a = tmux.wait_for("the restart's packing", 10, |c| {
+        c.contains("restart: building the scene")
+    });
+    let step_a = number_after(&a, "step ").expect("a step count");
+    // The clock counts and the solver steps on while the cells are packed.
+    let b = tmux.wait_for("the packing clock at 2 s", 20, |c| {
+        number_after(c, "restart: building the scene:").is_some_and(|s| s >= 2)
+    });
+    assert!(
+        number_after(&b, "step ").expect("a step count") > step_a,
+        "the solver stood still during the packing:\n{a}\n{b}"
+    );
+    tmux.keys("?");
+    tmux.wait_for("the help during the packing", 5, |c| {
+        c.contains("keys — ? or Esc closes")
+    });
+    tmux.keys("Escape");
+    tmux.wait_for("the help closed", 5, |c| {
+        !c.contains("keys — ? or Esc closes")
+    });
+    tmux.wait_for("the restart", 120, |c| {
+        c.contains("restarted from the preset")
+    });
+    tmux.keys("r");
+    tmux.wait_for("the second restart's packing", 10, |c| {
+        c.contains("restart: building the scene")
+    });
+    let t0 = Instant::now();
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 30, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "exit code:\n{after}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(20),
+        "q waited for the packing"
+    );
+    assert!(
+        !after.contains("parameters") && !after.contains("ω̄/γ̇"),
+        "the TUI frame is still on the screen after exit:\n{after}"
+    );
+    let (run, files) = run_files(&dir);
+    for f in ["summary.json", "timeseries.csv"] {
+        assert!(files.iter().any(|n| n == f), "no {f} in {}", run.display());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The first packing shows its progress in a live screen, and `q` during it exits 0 with
+/// the terminal restored, writing nothing and leaving no empty run folder.
+#[test]
+fn tmux_first_packing_is_live_and_q_quits_it() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-first-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && '{bin}' tui suspension-ht45; echo EXIT=$?; sleep 60",
+        dir.display()
+    );
+    let tmux = tmux_in("first");
+    tmux.start(&script);
+    tmux.wait_for("the packing screen", 20, |c| {
+        c.contains("starting") && c.contains("building the scene:")
+    });
+    tmux.keys("Space");
+    tmux.wait_for("the note that keys wait for the run", 5, |c| {
+        c.contains("this key works once the run starts")
+    });
+    tmux.keys("?");
+    tmux.wait_for("the help", 5, |c| c.contains("keys — ? or Esc closes"));
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 20, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "exit code:\n{after}");
+    assert!(after.contains("nothing was written"), "{after}");
+    assert!(!after.contains("parameters"), "{after}");
+    let left: Vec<_> = std::fs::read_dir(dir.join("output"))
+        .map(|d| d.map(|e| e.unwrap().path()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "run folders left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The workbench's run does not end at the preset's length: it steps on past it (a mark on
+/// the curves) until `q`, and autosaves every --autosave minutes, keeping one autosave.
+#[test]
+fn tmux_open_ended_run_passes_its_length_and_autosaves() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-open-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let mut args = SMALL.map(|a| format!("'{a}'"));
+    args[7] = "'run.strain=0.5'".into();
+    let script = format!(
+        "cd '{}' && '{bin}' tui single-cell {} --autosave 0.01; echo EXIT=$?; sleep 60",
+        dir.display(),
+        args.join(" ")
+    );
+    let tmux = tmux_in("open");
+    tmux.start(&script);
+    let mark = tmux.wait_for("the first frame", 30, |c| c.contains("running"));
+    let total = number_after(&mark, "/").expect("the step total");
+    let past = tmux.wait_for("steps past the preset's length", 30, |c| {
+        c.contains("running") && number_after(c, "step ").is_some_and(|s| s > 2 * total)
+    });
+    assert!(past.contains("running"), "{past}");
+    // Two autosaves at least (0.6 s apart); the older goes once the newer is complete.
+    tmux.wait_for("an autosave", 10, |c| c.contains("autosaved: "));
+    std::thread::sleep(Duration::from_millis(1500));
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 30, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "exit code:\n{after}");
+    let (run, files) = run_files(&dir);
+    let snaps: Vec<&String> = files
+        .iter()
+        .filter(|n| n.starts_with("snapshot-"))
+        .collect();
+    assert_eq!(
+        snaps.len(),
+        1,
+        "one autosave kept in {}: {files:?}",
+        run.display()
+    );
+    let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert!(v["steps"].as_u64().unwrap() > 2 * total, "{summary}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Resident memory of a process, in bytes (Linux).
+fn rss_bytes(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// A long session stays small: 10⁵ samples (one per step of the fluid-only scene) grow the
+/// workbench process by less than 20 MB; the curves keep a bounded window.
+#[test]
+fn tmux_hundred_thousand_samples_grow_the_workbench_by_less_than_20_mb() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-mem-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && echo $$ > pid.txt && exec '{bin}' tui couette --set run.sample_every=1 --autosave 0",
+        dir.display()
+    );
+    let tmux = tmux_in("mem");
+    tmux.start(&script);
+    let step = |c: &str| number_after(c, "step ").unwrap_or(0);
+    tmux.wait_for("10⁴ steps", 30, |c| step(c) >= 10_000);
+    let pid: u32 = std::fs::read_to_string(dir.join("pid.txt"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let before = rss_bytes(pid).expect("VmRSS");
+    tmux.wait_for("1.1 × 10⁵ steps", 80, |c| step(c) >= 110_000);
+    let after = rss_bytes(pid).expect("VmRSS");
+    tmux.keys("q");
+    let grown = after.saturating_sub(before);
+    assert!(
+        grown < 20 << 20,
+        "10⁵ samples grew the workbench by {} MB",
+        grown >> 20
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn curves_keep_a_bounded_window_of_samples() {
+    let mut app = fresh();
+    let n = columns().len();
+    for k in 0..100_000u64 {
+        app.on_event(Event::Sample(Sample {
+            step: k,
+            strain: k as f64 * 0.01,
+            values: vec![0.5; n],
+        }));
+    }
+    assert_eq!(app.samples.len(), rheoscope::ui::app::DISPLAY_SAMPLES);
+    assert_eq!(app.samples.back().unwrap().step, 99_999);
+    // The window ends at the newest sample.
+    let t = text(&render(&app, 80, 24));
+    assert!(t.contains("γ̇t 960–1000"), "{t}");
+}
+
+fn point(ca_eff: f64, omega: f64, q: f64, direction: &str) -> SweepPoint {
+    SweepPoint {
+        ca: ca_eff * 0.9,
+        ca_eff,
+        shear_rate: 2e-3,
+        kappa_s: 0.02,
+        kappa_b: 8e-4,
+        omega_over_shear: omega,
+        omega_star_over_shear: 0.1,
+        flip_ratio: 1.0,
+        order_q: q,
+        theta_mean_deg: 10.0,
+        taylor_d_mean: 0.1,
+        strain_from: 5.0,
+        strain_to: 25.0,
+        direction: direction.into(),
+    }
+}
+
+fn sweep_of(effects: &[Effect]) -> Option<(SweepParam, Vec<f64>)> {
+    effects.iter().find_map(|e| match e {
+        Effect::Send(Command::Sweep(Some(p))) => Some((p.param, p.values.clone())),
+        _ => None,
+    })
+}
+
+#[test]
+fn sweep_keys_start_sweeps_and_the_phase_panel_shows_points_and_the_countdown() {
+    let mut app = fresh();
+    // γ̇ selected: Ca up multiplies it, six points ×1.25 apart from the applied 1.6e-3.
+    let (param, values) = sweep_of(&app.update(Action::SweepUp)).expect("a sweep");
+    assert_eq!(param, SweepParam::ShearRate);
+    assert_eq!(values.len(), 6);
+    assert_eq!(values[0], 1.6e-3);
+    assert_eq!(values[1], 2e-3);
+    assert!(app.phase, "the sweep shows the phase panel");
+    app.update(Action::MorePoints);
+    app.update(Action::FewerPoints);
+    app.update(Action::FewerPoints);
+    assert_eq!(app.sweep_count, 5);
+    // κ_S selected: Ca down raises κ_S.
+    app.update(Action::SelectNext);
+    let (param, values) = sweep_of(&app.update(Action::SweepDown)).expect("a sweep");
+    assert_eq!(param, SweepParam::KappaS);
+    assert_eq!(values, vec![0.02, 0.025, 0.03125, 0.03906, 0.04883]);
+    // κ_B cannot be swept.
+    app.update(Action::SelectNext);
+    assert!(sweep_of(&app.update(Action::SweepUp)).is_none());
+    assert!(app
+        .message
+        .as_ref()
+        .unwrap()
+        .text
+        .contains("choose γ̇ or κ_S"));
+    assert!(matches!(
+        app.update(Action::StopSweep)[..],
+        [Effect::Send(Command::Sweep(None))]
+    ));
+
+    // Without points the panel says how to get them; with points it plots them.
+    let t = text(&render(&app, 80, 24));
+    assert!(t.contains("phase") && t.contains("no points yet"), "{t}");
+    app.on_event(Event::SweepPoint(point(0.05, 0.3, 0.6, "up")));
+    app.on_event(Event::SweepPoint(point(0.25, 0.02, 0.95, "down")));
+    let mut f = frame(30, 12.0, 2e-3);
+    f.sweep = Some(rheoscope::runner::SweepStatus {
+        settling: true,
+        remaining: 3.25,
+        point: (3, 5),
+        direction: "up".into(),
+    });
+    app.on_event(Event::Frame(Box::new(f)));
+    for (w, h) in [(80, 24), (120, 40)] {
+        let t = text(&render(&app, w, h));
+        for want in [
+            "phase",
+            "▲",
+            "▼",
+            "◆",
+            "J 0.296",
+            "3/5 up: settle 3.25 left",
+        ] {
+            assert!(t.contains(want), "{w}×{h} lacks {want:?}:\n{t}");
+        }
+    }
+    assert!(app
+        .message
+        .as_ref()
+        .unwrap()
+        .text
+        .contains("sweep point: Ca* 0.250"));
+    // p goes back to the cell, which shows the countdown too.
+    app.update(Action::TogglePhase);
+    let t = text(&render(&app, 80, 24));
+    assert!(
+        t.contains("shear plane") && t.contains("settle 3.25"),
+        "{t}"
+    );
+}
+
+/// An automatic sweep in a real session: `-` to three points, `w` starts it, the countdown
+/// shows, each point lands in the phase panel and in sweep.csv with the documented columns
+/// and the direction.
+#[test]
+fn tmux_automatic_sweep_writes_points_to_the_panel_and_sweep_csv() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-sweep-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && '{bin}' tui single-cell {} --autosave 0; echo EXIT=$?; sleep 60",
+        dir.display(),
+        SMALL.map(|a| format!("'{a}'")).join(" ")
+    );
+    let tmux = tmux_in("sweep");
+    tmux.start(&script);
+    tmux.wait_for("the first frame", 30, |c| {
+        c.contains("running") && c.contains("cell 1/1")
+    });
+    tmux.keys("p");
+    tmux.wait_for("the phase panel", 5, |c| c.contains("no points yet"));
+    for _ in 0..4 {
+        tmux.keys("-");
+    }
+    tmux.wait_for("two points", 5, |c| c.contains("next sweep: 2 points"));
+    tmux.keys("w");
+    tmux.wait_for("the countdown", 10, |c| c.contains("1/2 up: settle"));
+    tmux.wait_for("averaging", 30, |c| c.contains("up: average"));
+    let done = tmux.wait_for("the sweep's end", 90, |c| c.contains("sweep complete"));
+    assert!(done.contains("▲"), "no point in the panel:\n{done}");
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 30, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "{after}");
+    let (run, files) = run_files(&dir);
+    for f in ["sweep.csv", "sweep.png", "sweep.svg"] {
+        assert!(files.iter().any(|n| n == f), "no {f} in {}", run.display());
+    }
+    let csv = std::fs::read_to_string(run.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("ca,ca_eff,shear_rate,kappa_s,kappa_b,omega_over_shear,omega_star_over_shear,flip_ratio,order_q,theta_mean_deg,taylor_d_mean,strain_from,strain_to,direction")
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows.iter().all(|r| r.ends_with(",up")), "{csv}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_picker_lists_presets_takes_a_path_and_opens_the_choice() {
+    let mut app = fresh();
+    assert!(app.update(Action::OpenPicker).is_empty());
+    let t = text(&render(&app, 80, 24));
+    for want in ["open a preset", "couette", "single-cell", "path: _"] {
+        assert!(t.contains(want), "the picker lacks {want:?}:\n{t}");
+    }
+    let k = |c: KeyCode| key(c, KeyModifiers::NONE);
+    app.picker_key(k(KeyCode::Down));
+    assert_eq!(app.picker.as_ref().unwrap().selected, 1);
+    assert!(matches!(
+        &app.picker_key(k(KeyCode::Enter))[..],
+        [Effect::Open(n)] if n == "single-cell"
+    ));
+    assert!(app.picker.is_none());
+    // A typed path.
+    app.update(Action::OpenPicker);
+    for c in "my.toml".chars() {
+        app.picker_key(k(KeyCode::Char(c)));
+    }
+    app.picker_key(k(KeyCode::Backspace));
+    assert!(text(&render(&app, 80, 24)).contains("path: my.tom_"));
+    assert!(matches!(
+        &app.picker_key(k(KeyCode::Enter))[..],
+        [Effect::Open(n)] if n == "my.tom"
+    ));
+    app.update(Action::OpenPicker);
+    assert!(app.picker_key(k(KeyCode::Esc)).is_empty());
+    assert!(app.picker.is_none());
+}
+
+/// Another preset without quitting: a bad path is refused with the run going on; a good
+/// choice ends the run into its folder (results written) and starts the new preset in a new
+/// folder, the screen live throughout.
+#[test]
+fn tmux_picker_ends_the_run_and_opens_another_preset() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-picker-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && '{bin}' tui single-cell {} --autosave 0; echo EXIT=$?; sleep 60",
+        dir.display(),
+        SMALL.map(|a| format!("'{a}'")).join(" ")
+    );
+    let tmux = tmux_in("picker");
+    tmux.start(&script);
+    tmux.wait_for("the first frame", 30, |c| {
+        c.contains("single-cell") && c.contains("running")
+    });
+    tmux.keys("o");
+    tmux.wait_for("the picker", 5, |c| c.contains("open a preset"));
+    for c in ["n", "o", "p", "e", ".", "t", "o", "m", "l"] {
+        tmux.keys(c);
+    }
+    tmux.keys("Enter");
+    tmux.wait_for("the refusal", 10, |c| {
+        c.contains("cannot open nope.toml") && c.contains("running")
+    });
+    tmux.keys("o");
+    tmux.wait_for("the picker", 5, |c| c.contains("open a preset"));
+    // couette is the first entry.
+    tmux.keys("Enter");
+    tmux.wait_for("the new run", 30, |c| {
+        c.contains("couette") && c.contains("running") && c.contains("wall_stress")
+    });
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 30, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "{after}");
+    let mut runs: Vec<String> = std::fs::read_dir(dir.join("output"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    runs.sort();
+    assert_eq!(runs.len(), 2, "{runs:?}");
+    assert!(
+        runs[0].starts_with("couette-") && runs[1].starts_with("single-cell-"),
+        "{runs:?}"
+    );
+    for r in &runs {
+        let f = dir.join("output").join(r).join("summary.json");
+        assert!(f.is_file(), "no summary.json in {r}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

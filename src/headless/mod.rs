@@ -291,6 +291,8 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         paused: false,
         out_dir: dir.clone(),
         frame_every: None,
+        open_ended: false,
+        autosave: None,
     };
     let (commands, crx) = std::sync::mpsc::channel();
     let (etx, events) = std::sync::mpsc::channel();
@@ -352,6 +354,15 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
             Event::Applied(w) if !req.quiet => note!("applied: {w}"),
             Event::Rejected(w) => note!("rejected: {w}"),
             Event::Snapshot(p) if !req.quiet => note!("wrote {}", p.display()),
+            Event::SweepPoint(p) if !req.quiet => note!(
+                "sweep point: Ca {:.4} Ca* {:.4} ω̄/γ̇ {:.4} Q_> {:.4} over strain {:.1}–{:.1}",
+                p.ca,
+                p.ca_eff,
+                p.omega_over_shear,
+                p.order_q,
+                p.strain_from,
+                p.strain_to
+            ),
             Event::Error(e) => note!("warning: {e}"),
             Event::Warning(w) => note!("warning: {w}"),
             Event::Finished(_) => break,

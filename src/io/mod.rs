@@ -9,6 +9,7 @@ pub mod lock;
 pub mod plot;
 pub mod snapshot;
 pub mod stretch;
+pub mod sweep;
 pub mod xdmf;
 
 use std::fs;

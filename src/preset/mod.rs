@@ -5,15 +5,17 @@
 //!
 //! Layer: above the physics (it names their parameter types) and `units`, below `scene`.
 //! Parts: `source` (texts, overrides, issues), `plan` (the typed plan), `validate` (the
-//! validator), `schema` (the keys and their kinds).
+//! validator), `schema` (the keys and their kinds), `sweep` (the `[sweep]` table).
 
 mod plan;
 pub mod schema;
 mod source;
+mod sweep;
 mod validate;
 
 pub use plan::*;
 pub use source::*;
+pub use sweep::*;
 use validate::*;
 
 use std::collections::BTreeMap;

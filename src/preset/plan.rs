@@ -171,6 +171,9 @@ pub struct Plan {
     pub run: RunPlan,
     /// Scheduled changes.
     pub schedule: Vec<ScheduleEntry>,
+    /// A sweep of γ̇ or κ_S, one point per value (`[sweep]`).
+    #[serde(default)]
+    pub sweep: Option<super::SweepPlan>,
     /// The merged TOML table (file + overrides), as recorded in snapshots and run.h5.
     pub table: String,
 }

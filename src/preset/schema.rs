@@ -130,6 +130,10 @@ pub const KEYS: &[KeySpec] = &[
     k("run", "snapshot_every", Kind::UInt),
     k("schedule", "at_strain", Kind::Float),
     k("schedule", "set", Kind::Settings),
+    k("sweep", "param", Kind::Choice(&["shear_rate", "kappa_s"])),
+    k("sweep", "values", Kind::FloatList),
+    k("sweep", "settle_strain", Kind::Float),
+    k("sweep", "average_strain", Kind::Float),
 ];
 
 /// Groups of keys of which at most one may be given.

@@ -426,6 +426,7 @@ impl Validator {
             }
         }
 
+        let sweep = self.sweep(table, cells.is_some(), run.length);
         let plan = Plan {
             name,
             origin: src.origin.clone(),
@@ -443,6 +444,7 @@ impl Validator {
             scale,
             run,
             schedule,
+            sweep,
             table: toml::to_string(table).unwrap_or_default(),
         };
         if !plan.is_stretch()

@@ -13,6 +13,16 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Map, Value};
 
+mod autosave;
+mod frame;
+mod good;
+pub mod sweep;
+use autosave::Autosave;
+pub use frame::{frame, Frame, ParamsView};
+use good::{GoodState, KEEP_EVERY};
+pub use sweep::SweepStatus;
+use sweep::Sweeper;
+
 use crate::check::Check;
 use crate::io::export::RunResults;
 use crate::observe::{Observer, Sample};
@@ -21,7 +31,7 @@ use crate::scene::health::{self, HealthLimits, HealthScratch};
 use crate::scene::World;
 
 /// What a user (or a schedule) asks of the running solver.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub enum Command {
     /// Stop stepping until `Resume`.
     Pause,
@@ -35,116 +45,21 @@ pub enum Command {
     Export,
     /// Show cell `n` (modulo the number of cells) in the frames.
     SelectCell(usize),
-    /// Rebuild the world from the preset the run started with.
-    Restart,
+    /// Start again from a world built (off the solver thread) from the run's preset.
+    Replace(Fresh),
+    /// Start an automatic sweep (one point per value), or stop the one under way (None).
+    Sweep(Option<crate::preset::SweepPlan>),
     /// Finish now, keeping the results.
     Stop,
 }
 
-/// What the UI draws, sent about ten times a second: small, owned, no locks.
-#[derive(Clone, Debug, Default)]
-pub struct Frame {
-    /// Steps done.
-    pub step: u64,
-    /// Strain so far.
-    pub strain: f64,
-    /// The cell shown.
-    pub cell: usize,
-    /// Number of cells.
-    pub n_cells: usize,
-    /// Its cross-section with the plane through its centroid normal to y, as (x, z) segments
-    /// relative to the centroid.
-    pub outline: Vec<[[f64; 2]; 2]>,
-    /// Current parameters for the parameter panel.
-    pub params: ParamsView,
-}
+/// A world built for [`Command::Replace`]; its `Debug` names the step only.
+pub struct Fresh(pub Box<World>);
 
-/// The parameters a UI shows, in lattice units, with the dimensionless groups.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ParamsView {
-    /// Nominal shear rate 2U/L_z.
-    pub shear_rate: f64,
-    /// Bare capillary number (None without cells).
-    pub ca: Option<f64>,
-    /// Effective capillary number σ_xz r/κ_S from the wall stress (None without cells).
-    pub ca_eff: Option<f64>,
-    /// Shear modulus (None without cells).
-    pub kappa_s: Option<f64>,
-    /// Bending modulus (None without cells).
-    pub kappa_b: Option<f64>,
-    /// Reduced bending κ_B/(κ_S r²).
-    pub reduced_bending: Option<f64>,
-    /// Haematocrit of the box (None without cells).
-    pub hematocrit: Option<f64>,
-    /// Relaxation time.
-    pub tau: f64,
-    /// Wall Mach number √3 U.
-    pub wall_mach: f64,
-    /// Kernel name (phi2, phi3, phi4).
-    pub kernel: String,
-    /// Steps between samples.
-    pub sample_every: u64,
-    /// Physical scale of the shear rate (1/s per lattice unit), when the preset has `[units]`.
-    pub shear_rate_unit: Option<f64>,
-    /// Physical scale of κ_S (N/m per lattice unit), when the preset has `[units]`.
-    pub kappa_s_unit: Option<f64>,
-}
-
-impl ParamsView {
-    /// The view of a world now.
-    pub fn of(world: &World) -> ParamsView {
-        let p = &world.plan;
-        let g = p.shear_rate();
-        let cells = p.cells.as_ref();
-        let ws = world.wall_stress();
-        ParamsView {
-            shear_rate: g,
-            ca: cells.map(|c| crate::units::capillary(p.eta(), g, c.radius, c.kappa_s)),
-            ca_eff: cells.map(|c| ws * c.radius / c.kappa_s),
-            kappa_s: cells.map(|c| c.kappa_s),
-            kappa_b: cells.map(|c| c.kappa_b),
-            reduced_bending: cells
-                .map(|c| crate::units::reduced_bending(c.kappa_b, c.kappa_s, c.radius)),
-            hematocrit: world
-                .cells
-                .as_ref()
-                .zip(p.box_size)
-                .map(|(c, b)| c.hematocrit(b)),
-            tau: p.fluid.tau,
-            wall_mach: crate::units::mach(p.wall_speed()),
-            kernel: format!("phi{}", p.kernel),
-            sample_every: p.run.sample_every,
-            shear_rate_unit: p.scale.map(|s| 1.0 / s.dt),
-            kappa_s_unit: p.scale.map(|s| s.unit(crate::units::Dim::TENSION)),
-        }
+impl std::fmt::Debug for Fresh {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Fresh(world at step {})", self.0.step)
     }
-}
-
-/// The frame of a world now, showing cell `cell`.
-pub fn frame(world: &World, cell: usize) -> Frame {
-    let mut f = Frame {
-        step: world.step,
-        strain: world.strain,
-        params: ParamsView::of(world),
-        ..Default::default()
-    };
-    if let Some(c) = world.cells.as_ref() {
-        let k = cell % c.n_cells.max(1);
-        let x = c.cell(k);
-        let s = crate::observe::cells::shape(c, k);
-        let mut outline =
-            crate::observe::cells::cross_section(x, &c.reference.triangles, s.centroid[1]);
-        for seg in &mut outline {
-            for p in seg.iter_mut() {
-                p[0] -= s.centroid[0];
-                p[1] -= s.centroid[2];
-            }
-        }
-        f.cell = k;
-        f.n_cells = c.n_cells;
-        f.outline = outline;
-    }
-    f
 }
 
 /// Why a run ended.
@@ -194,8 +109,12 @@ pub enum Event {
     Rejected(String),
     /// A snapshot was written.
     Snapshot(PathBuf),
+    /// An autosave snapshot was written (the one before it removed).
+    Autosaved(PathBuf),
     /// Results were exported.
     Exported(Vec<PathBuf>),
+    /// A sweep point was measured (and `sweep.csv` rewritten).
+    SweepPoint(crate::observe::sweep::SweepPoint),
     /// Something failed that does not stop the run (e.g. a snapshot could not be written).
     Error(String),
     /// The results so far are physically impossible or inconsistent (sent once per kind).
@@ -297,6 +216,11 @@ pub struct RunOptions {
     pub out_dir: PathBuf,
     /// Send a [`Frame`] about every this often (None: no frames, e.g. headless).
     pub frame_every: Option<Duration>,
+    /// Keep stepping past `total_steps` until stopped (the workbench): the length is a mark.
+    pub open_ended: bool,
+    /// Write a snapshot about this often in wall time, removing the previous one written so
+    /// once the new one is complete (None: no autosave).
+    pub autosave: Option<Duration>,
 }
 
 /// A running solver.
@@ -358,7 +282,6 @@ pub fn run_loop_with(
     commands: Receiver<Command>,
     events: Sender<Event>,
 ) -> Outcome {
-    let initial_plan = world.plan.clone();
     let mut shown_cell = 0usize;
     let mut last_frame = Instant::now() - Duration::from_secs(1);
     let mut paused = opts.paused;
@@ -389,6 +312,12 @@ pub fn run_loop_with(
     let mut last_good = Some(GoodState::of(&world, &observer));
     let mut next_keep = world.step + KEEP_EVERY;
     let mut warned: Vec<&'static str> = Vec::new();
+    let mut autosave = Autosave::default();
+    let mut sweeper = if world.step == 0 {
+        Sweeper::of_plan(&mut world, &mut observer, &events)
+    } else {
+        Sweeper::default()
+    };
     let reason = loop {
         // Commands at the step boundary; block while paused.
         loop {
@@ -406,15 +335,23 @@ pub fn run_loop_with(
             match cmd {
                 Some(Command::Pause) => paused = true,
                 Some(Command::Resume) => paused = false,
-                Some(Command::Set(changes)) => match apply_change(&mut world, &changes) {
-                    Ok(what) => {
-                        observer.restart_averages();
-                        let _ = events.send(Event::Applied(what));
+                Some(Command::Set(changes)) => {
+                    let before = Sweeper::before(&world);
+                    match apply_change(&mut world, &changes) {
+                        Ok(what) => {
+                            observer.restart_averages();
+                            let _ = events.send(Event::Applied(what));
+                            sweeper.changed(before, &world, &events);
+                        }
+                        Err(why) => {
+                            let _ = events.send(Event::Rejected(why));
+                        }
                     }
-                    Err(why) => {
-                        let _ = events.send(Event::Rejected(why));
-                    }
-                },
+                }
+                Some(Command::Sweep(Some(plan))) => {
+                    sweeper.start(&mut world, &mut observer, plan, false, &events);
+                }
+                Some(Command::Sweep(None)) => sweeper.stop(&events),
                 Some(Command::Snapshot) => {
                     match crate::io::snapshot::write(&opts.out_dir, &world, &observer) {
                         Ok(p) => {
@@ -453,24 +390,24 @@ pub fn run_loop_with(
                     shown_cell = n;
                     last_frame = Instant::now() - Duration::from_secs(1);
                 }
-                Some(Command::Restart) => match restart(&initial_plan) {
-                    Ok(w) => {
-                        world = w;
-                        observer = Observer::for_world(&world);
-                        let s = observer.sample(&world).clone();
-                        let _ = events.send(Event::Restarted);
-                        let _ = events.send(Event::Sample(s));
-                    }
-                    Err(e) => {
-                        let _ = events.send(Event::Error(e.to_string()));
-                    }
-                },
+                Some(Command::Replace(Fresh(w))) => {
+                    world = *w;
+                    observer = Observer::for_world(&world);
+                    sweeper = Sweeper::default();
+                    last_good = Some(GoodState::of(&world, &observer));
+                    next_keep = world.step + KEEP_EVERY;
+                    let s = observer.sample(&world).clone();
+                    let _ = events.send(Event::Restarted);
+                    let _ = events.send(Event::Sample(s));
+                }
                 Some(Command::Stop) => paused = false,
                 None => {}
             }
             if let Some(every) = opts.frame_every {
                 if last_frame.elapsed() >= every {
-                    let _ = events.send(Event::Frame(Box::new(frame(&world, shown_cell))));
+                    let mut f = frame(&world, shown_cell);
+                    f.sweep = sweeper.status(world.strain);
+                    let _ = events.send(Event::Frame(Box::new(f)));
                     last_frame = Instant::now();
                 }
             }
@@ -484,8 +421,11 @@ pub fn run_loop_with(
         if opts.cancel.load(Ordering::SeqCst) {
             break StopReason::Interrupted;
         }
-        if world.step >= opts.total_steps {
+        if !opts.open_ended && (world.step >= opts.total_steps || sweeper.preset_done) {
             break StopReason::Completed;
+        }
+        if let Some(every) = opts.autosave {
+            autosave.maybe(every, &opts.out_dir, &world, &observer, &events);
         }
         // Periodic snapshots (`run.snapshot_every`); the one at the end is the caller's.
         let every = world.plan.run.snapshot_every;
@@ -543,12 +483,13 @@ pub fn run_loop_with(
                 next_keep = world.step + KEEP_EVERY;
             }
         }
-        if let Some(s) = observer.after_step(&world) {
+        if let Some(s) = observer.after_step(&world).cloned() {
             let _ = events.send(Event::Sample(s.clone()));
+            sweeper.on_sample(&mut world, &mut observer, &s, &opts.out_dir, &events);
             if observer.averaged_strain(&world) >= WARN_AFTER_STRAIN {
                 warn_new(&observer, &world, &mut warned, &events);
             }
-        } else if world.step == opts.total_steps {
+        } else if !opts.open_ended && world.step == opts.total_steps {
             // The closing sample off the sampling grid is taken on a copy: the running
             // averages stay those of the regular samples, so a run resumed from the snapshot
             // written now continues exactly as one that never stopped.
@@ -558,7 +499,9 @@ pub fn run_loop_with(
         }
         if let Some(every) = opts.frame_every {
             if last_frame.elapsed() >= every {
-                let _ = events.send(Event::Frame(Box::new(frame(&world, shown_cell))));
+                let mut f = frame(&world, shown_cell);
+                f.sweep = sweeper.status(world.strain);
+                let _ = events.send(Event::Frame(Box::new(f)));
                 last_frame = Instant::now();
             }
         }
@@ -598,9 +541,9 @@ pub fn apply_change(world: &mut World, changes: &[Override]) -> Result<String, S
     Ok(world.adopt(new, changes))
 }
 
-/// A new world from the run's first plan, the memory checked first: the running world is
-/// still held while the new one is built.
-fn restart(plan: &crate::preset::Plan) -> Result<World, String> {
+/// Refuses a restart whose new world would not fit in memory beside the running one (the
+/// running world is still held while the new one is built).
+pub fn restart_check(plan: &crate::preset::Plan) -> Result<(), String> {
     let check = Check::of(plan);
     if let Some(bad) = check.verdicts.iter().find(|v| v.name == "memory" && !v.ok) {
         return Err(format!(
@@ -609,7 +552,7 @@ fn restart(plan: &crate::preset::Plan) -> Result<World, String> {
             bad.limit
         ));
     }
-    World::new(plan).map_err(|e| e.to_string())
+    Ok(())
 }
 
 /// Strain of averaging after which the live run reports impossible results: shorter averages
@@ -628,81 +571,5 @@ fn warn_new(
             warned.push(kind);
             let _ = events.send(Event::Warning(text));
         }
-    }
-}
-
-/// Steps between two in-memory copies of the state kept for a health-check stop.
-const KEEP_EVERY: u64 = 1000;
-
-/// A copy of everything that evolves, held in memory so that a run stopped by a health check
-/// can write the last good state instead of the broken one: every array a snapshot stores, so
-/// that the snapshot written after the stop is the one a run to that step would have written.
-struct GoodState {
-    /// Populations (canonical order), force field and step counter (layout parity).
-    fluid: Option<(Vec<f64>, Option<crate::fluid::ForceField>, u64)>,
-    cells: Option<CellState>,
-    step: u64,
-    strain: f64,
-    observer: Observer,
-}
-
-/// The evolving arrays of the cells (positions, and what the last step left with them).
-struct CellState {
-    x: Vec<[f64; 3]>,
-    u: Vec<[f64; 3]>,
-    f: Vec<[f64; 3]>,
-    energy: Vec<f64>,
-    anchors: Vec<[f64; 3]>,
-    min_distance: f64,
-}
-
-impl GoodState {
-    fn of(world: &World, observer: &Observer) -> GoodState {
-        GoodState {
-            fluid: world
-                .fluid
-                .as_ref()
-                .map(|f| (f.populations(), f.force_field().cloned(), f.steps_done())),
-            cells: world.cells.as_ref().map(|c| CellState {
-                x: c.x.clone(),
-                u: c.u.clone(),
-                f: c.f.clone(),
-                energy: c.energy.clone(),
-                anchors: c.anchors.clone(),
-                min_distance: c.min_distance,
-            }),
-            step: world.step,
-            strain: world.strain,
-            observer: observer.clone(),
-        }
-    }
-
-    fn restore(self, world: &mut World, observer: &mut Observer) {
-        if let (Some(f), Some((p, force, steps))) = (world.fluid.as_mut(), self.fluid) {
-            // The parity picks the layout: set it before the populations.
-            f.set_steps_done(steps);
-            f.set_populations(&p);
-            if let (Some(ff), Some(g)) = (f.force_field_mut(), force) {
-                *ff = g;
-            }
-        }
-        if let (Some(c), Some(g)) = (world.cells.as_mut(), self.cells) {
-            c.x = g.x;
-            c.u = g.u;
-            c.f = g.f;
-            c.energy = g.energy;
-            c.anchors = g.anchors;
-            c.min_distance = g.min_distance;
-        }
-        // The immersed-boundary work of the broken step (rows written, bins) goes too: a fresh
-        // coupler clears the force field at the next spread, as in a resumed run.
-        world.coupler = Default::default();
-        world.step = self.step;
-        world.strain = self.strain;
-        // Keep the samples taken since (they are what led up to the failure), but the
-        // averages of the good state.
-        let samples = std::mem::take(&mut observer.samples);
-        *observer = self.observer;
-        observer.samples = samples;
     }
 }

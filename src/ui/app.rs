@@ -2,13 +2,15 @@
 //! changes and the [`Effect`]s the event loop must carry out, [`App::on_event`] folds in what
 //! the solver reports, and the view renders from `&App` only.
 
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
+use crate::observe::sweep::SweepPoint;
 use crate::observe::Sample;
-use crate::preset::Override;
 use crate::runner::{Command, Event, Frame, ParamsView, StopReason};
 
 use super::keys::Action;
+use super::picker::Picker;
 
 /// Coarse multiplicative step of ←/→.
 pub const COARSE: f64 = 1.25;
@@ -16,10 +18,18 @@ pub const COARSE: f64 = 1.25;
 pub const FINE: f64 = 1.05;
 /// Most messages kept in the log.
 const LOG_LEN: usize = 200;
+/// Most samples kept for the curves; the run folder's files keep them all.
+pub const DISPLAY_SAMPLES: usize = 4000;
+/// Points of an automatic sweep unless changed with + and -.
+pub const SWEEP_COUNT: usize = 6;
+/// Strain the curves show, ending at the latest sample (older samples scroll off).
+pub const WINDOW_STRAIN: f64 = 60.0;
 
 /// The solver's state as the header shows it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RunState {
+    /// Building the scene (packing the cells) before the first step.
+    Starting,
     /// Stepping.
     Running,
     /// Paused by the user.
@@ -34,6 +44,7 @@ impl RunState {
     /// The header word.
     pub fn label(&self) -> &'static str {
         match self {
+            RunState::Starting => "starting",
             RunState::Running => "running",
             RunState::Paused => "paused",
             RunState::Stopping => "stopping",
@@ -89,7 +100,7 @@ pub const EDITABLE: [Param; 4] = [
 ];
 
 impl Param {
-    fn index(self) -> usize {
+    pub(super) fn index(self) -> usize {
         EDITABLE.iter().position(|p| *p == self).unwrap_or(0)
     }
 
@@ -127,14 +138,19 @@ pub struct Message {
 }
 
 /// What the event loop must do for an action (the App never touches the solver itself).
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub enum Effect {
     /// Send a command to the running solver.
     Send(Command),
+    /// The run goes on: build a new world from the preset in the background and restart
+    /// the solver on it (same run folder).
+    Rebuild,
     /// The run has ended: start a new one from the preset (new run folder).
     Respawn,
     /// The run has ended: write its results again.
     WriteResults,
+    /// Check a preset (name or path), end the current run into its folder and start it.
+    Open(String),
 }
 
 /// How the user asked to leave.
@@ -189,8 +205,22 @@ pub struct App {
     pub mlups: f64,
     /// Sample columns after `step` and `strain`.
     pub columns: Vec<String>,
-    /// Samples so far (since the last restart).
-    pub samples: Vec<Sample>,
+    /// The latest samples (since the last restart), at most [`DISPLAY_SAMPLES`].
+    pub samples: VecDeque<Sample>,
+    /// Strain at which the preset's run would end (a mark on the curves; the run goes on).
+    pub mark: Option<f64>,
+    /// Work under way off the UI thread and its seconds so far ("building the scene", 12).
+    pub busy: Option<(String, u64)>,
+    /// The curves have passed [`App::mark`] (said once).
+    pub mark_passed: bool,
+    /// The sweep points of this run.
+    pub sweep_points: Vec<SweepPoint>,
+    /// The phase panel is shown instead of the cell.
+    pub phase: bool,
+    /// Points of the next automatic sweep.
+    pub sweep_count: usize,
+    /// The preset picker, while it is open.
+    pub picker: Option<Picker>,
     /// Strains at which changes were applied.
     pub change_points: Vec<f64>,
     /// The latest frame.
@@ -240,7 +270,14 @@ impl App {
             steps_per_second: 0.0,
             mlups: 0.0,
             columns,
-            samples: Vec::new(),
+            samples: VecDeque::new(),
+            mark: None,
+            busy: None,
+            mark_passed: false,
+            sweep_points: Vec::new(),
+            phase: false,
+            sweep_count: SWEEP_COUNT,
+            picker: None,
             change_points: Vec::new(),
             frame: None,
             extent: 0.0,
@@ -313,7 +350,7 @@ impl App {
         self.message = Some(m);
     }
 
-    fn running(&self) -> bool {
+    pub(super) fn running(&self) -> bool {
         matches!(self.state, RunState::Running | RunState::Paused)
     }
 
@@ -335,6 +372,27 @@ impl App {
     /// Carries out a user action; returns what the event loop must do.
     pub fn update(&mut self, action: Action) -> Vec<Effect> {
         use Action::*;
+        let needs_run = !matches!(
+            action,
+            ToggleHelp
+                | CloseHelp
+                | Quit
+                | Interrupt
+                | SelectPrev
+                | SelectNext
+                | ToggleLock
+                | TogglePhase
+                | MorePoints
+                | FewerPoints
+                | OpenPicker
+        );
+        if self.state == RunState::Starting && needs_run {
+            self.say(
+                Level::Info,
+                "the scene is being built: this key works once the run starts (q quits)",
+            );
+            return vec![];
+        }
         match action {
             ToggleHelp => {
                 self.help = !self.help;
@@ -424,96 +482,48 @@ impl App {
                 self.wanted_cell = (cur + 1) % n;
                 vec![Effect::Send(Command::SelectCell(self.wanted_cell))]
             }
+            TogglePhase => {
+                self.phase = !self.phase;
+                if self.phase && self.sweep_points.is_empty() {
+                    self.say(
+                        Level::Info,
+                        "each change of γ̇ or κ_S adds a point once settled; w / W sweep by themselves",
+                    );
+                }
+                vec![]
+            }
+            MorePoints | FewerPoints => {
+                let n = if action == MorePoints {
+                    self.sweep_count + 1
+                } else {
+                    self.sweep_count.saturating_sub(1)
+                };
+                self.sweep_count = n.clamp(1, 40);
+                self.say(
+                    Level::Info,
+                    format!(
+                        "next sweep: {} points ×{COARSE} apart from the selected value (w up, W down in Ca)",
+                        self.sweep_count
+                    ),
+                );
+                vec![]
+            }
+            OpenPicker => {
+                self.picker = Some(Picker::discover());
+                vec![]
+            }
+            SweepUp => self.sweep(true),
+            SweepDown => self.sweep(false),
+            StopSweep => vec![Effect::Send(Command::Sweep(None))],
             Restart => {
                 self.say(Level::Info, "restarting from the preset…");
                 if self.running() {
-                    vec![Effect::Send(Command::Restart)]
+                    vec![Effect::Rebuild]
                 } else {
                     vec![Effect::Respawn]
                 }
             }
         }
-    }
-
-    /// The `Set` command for multiplying the selected parameter by `factor`, based on the
-    /// value last sent (or the applied one).
-    fn change(&mut self, factor: f64) -> Vec<Effect> {
-        if !self.running() {
-            self.say(
-                Level::Warn,
-                "the run has ended: r starts it again to change parameters",
-            );
-            return vec![];
-        }
-        let Some(p) = self.params().cloned() else {
-            self.say(Level::Warn, "no parameters yet: wait for the first frame");
-            return vec![];
-        };
-        let param = self.selected_param();
-        let i = param.index();
-        let Some(applied) = param.value(&p) else {
-            self.say(
-                Level::Warn,
-                "this scene has no cells: only γ̇ and the sample interval can change",
-            );
-            return vec![];
-        };
-        let base = self.pending[i].unwrap_or(applied);
-        let mut sets = Vec::new();
-        let new = match param {
-            Param::SampleEvery => {
-                let b = base.round().max(1.0);
-                let mut n = (b * factor).round();
-                if n == b {
-                    n = if factor > 1.0 { b + 1.0 } else { b - 1.0 };
-                }
-                let n = n.max(1.0);
-                if n == b {
-                    self.say(Level::Warn, "the sample interval is already 1 step");
-                    return vec![];
-                }
-                sets.push(ov("run.sample_every", toml::Value::Integer(n as i64)));
-                n
-            }
-            Param::ShearRate => {
-                let n = if base > 0.0 {
-                    round4(base * factor)
-                } else {
-                    1e-4
-                };
-                sets.push(ov("flow.shear_rate", toml::Value::Float(n)));
-                n
-            }
-            Param::KappaS => {
-                let n = round4(base * factor);
-                sets.push(ov("cells.kappa_s", toml::Value::Float(n)));
-                let g = self.pending[Param::ShearRate.index()].unwrap_or(p.shear_rate);
-                sets.push(ov("flow.shear_rate", toml::Value::Float(g)));
-                if self.lock_bending {
-                    if let Some(kb) = p.kappa_b {
-                        // Keep κ_B/κ_S as it is now (including a κ_B change in flight).
-                        let kb0 = self.pending[Param::KappaB.index()].unwrap_or(kb);
-                        let kb_new = round4(kb0 * n / base.max(f64::MIN_POSITIVE));
-                        sets.push(ov("cells.kappa_b", toml::Value::Float(kb_new)));
-                        self.pending[Param::KappaB.index()] = Some(kb_new);
-                    }
-                }
-                n
-            }
-            Param::KappaB => {
-                let n = round4(base * factor);
-                sets.push(ov("cells.kappa_b", toml::Value::Float(n)));
-                n
-            }
-        };
-        self.pending[i] = Some(new);
-        self.in_flight += 1;
-        let what: Vec<String> = sets
-            .iter()
-            .map(|o| format!("{} = {}", o.key, o.value))
-            .collect();
-        self.say(Level::Info, format!("sent {} (waiting…)", what.join(", ")));
-        vec![Effect::Send(Command::Set(sets))]
     }
 
     /// Folds in an event from the solver.
@@ -524,17 +534,28 @@ impl App {
                     self.step = s.step;
                     self.strain = s.strain;
                 }
-                self.samples.push(s);
+                if let Some(m) = self.mark.filter(|m| !self.mark_passed && s.strain >= *m) {
+                    self.mark_passed = true;
+                    self.say(
+                        Level::Info,
+                        format!(
+                            "γ̇t {m:.2}: the preset's run length; the run goes on until q (e exports)"
+                        ),
+                    );
+                }
+                if self.samples.len() >= DISPLAY_SAMPLES {
+                    self.samples.pop_front();
+                }
+                self.samples.push_back(s);
             }
             Event::Progress {
                 step,
-                total,
+                total: _,
                 strain,
                 steps_per_second,
                 mlups,
             } => {
                 self.step = step;
-                self.total = total;
                 self.strain = strain;
                 self.steps_per_second = steps_per_second;
                 self.mlups = mlups;
@@ -562,6 +583,22 @@ impl App {
             Event::Snapshot(path) => {
                 self.say(Level::Good, format!("snapshot written: {}", path.display()));
             }
+            Event::SweepPoint(p) => {
+                self.say(
+                    Level::Good,
+                    format!(
+                        "sweep point: Ca* {} ω̄/γ̇ {} Q_> {} ({}) → sweep.csv",
+                        crate::ui::view::num(p.ca_eff),
+                        crate::ui::view::num(p.omega_over_shear),
+                        crate::ui::view::num(p.order_q),
+                        p.direction
+                    ),
+                );
+                self.sweep_points.push(p);
+            }
+            Event::Autosaved(path) => {
+                self.say(Level::Info, format!("autosaved: {}", path.display()));
+            }
             Event::Exported(files) => {
                 self.say(
                     Level::Good,
@@ -581,6 +618,8 @@ impl App {
             ),
             Event::Frame(f) => self.set_frame(*f),
             Event::Restarted => {
+                self.mark_passed = false;
+                self.sweep_points.clear();
                 self.samples.clear();
                 self.change_points.clear();
                 self.step = 0;
@@ -598,12 +637,24 @@ impl App {
         }
     }
 
-    /// A fresh run began (after the previous one ended): forget its samples.
-    pub fn respawned(&mut self, run_dir: &Path, total: u64, first: Option<Frame>) {
+    /// A run began on a new world (the first, or one after the last ended): the solver's
+    /// sample columns, its length in steps and its first frame; older samples are forgotten.
+    pub fn started(
+        &mut self,
+        run_dir: &Path,
+        columns: Vec<String>,
+        total: u64,
+        first: Option<Frame>,
+    ) {
         self.run_dir = run_dir.to_path_buf();
+        self.columns = columns;
         self.total = total;
         self.samples.clear();
+        self.mark_passed = false;
+        self.sweep_points.clear();
         self.change_points.clear();
+        self.pending = [None; 4];
+        self.in_flight = 0;
         self.step = 0;
         self.strain = 0.0;
         self.extent = 0.0;
@@ -612,10 +663,6 @@ impl App {
         if let Some(f) = first {
             self.set_frame(f);
         }
-        self.say(
-            Level::Info,
-            format!("new run from the preset; results to {}", run_dir.display()),
-        );
     }
 }
 
@@ -623,11 +670,4 @@ impl App {
 /// read as 0.002344 rather than 0.0023437500000000008.
 pub fn round4(x: f64) -> f64 {
     format!("{x:.3e}").parse().unwrap_or(x)
-}
-
-fn ov(key: &str, value: toml::Value) -> Override {
-    Override {
-        key: key.into(),
-        value,
-    }
 }

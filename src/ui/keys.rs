@@ -30,6 +30,20 @@ pub enum Action {
     NextCell,
     /// Start again from the preset.
     Restart,
+    /// Show the phase panel (sweep points against Ca*) or the cell.
+    TogglePhase,
+    /// Sweep the selected γ̇ or κ_S automatically, Ca rising.
+    SweepUp,
+    /// Sweep the selected γ̇ or κ_S automatically, Ca falling.
+    SweepDown,
+    /// One more point in the next automatic sweep.
+    MorePoints,
+    /// One point fewer in the next automatic sweep.
+    FewerPoints,
+    /// Stop the automatic sweep.
+    StopSweep,
+    /// Open the preset picker.
+    OpenPicker,
     /// Show or hide the help overlay.
     ToggleHelp,
     /// Close the help overlay.
@@ -105,7 +119,7 @@ pub const KEYMAP: &[Binding] = &[
         keys: &[(KeyCode::Char('b'), NONE)],
         label: "b",
         action: Action::ToggleLock,
-        help: "lock / free κ_B (locked: follows κ_S)",
+        help: "lock / free κ_B (follows κ_S)",
     },
     Binding {
         keys: &[(KeyCode::Char('s'), NONE)],
@@ -132,6 +146,48 @@ pub const KEYMAP: &[Binding] = &[
         help: "restart from the preset",
     },
     Binding {
+        keys: &[(KeyCode::Char('p'), NONE)],
+        label: "p",
+        action: Action::TogglePhase,
+        help: "phase panel / cell view",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('w'), NONE)],
+        label: "w",
+        action: Action::SweepUp,
+        help: "sweep γ̇ or κ_S, Ca up",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('W'), NONE)],
+        label: "W",
+        action: Action::SweepDown,
+        help: "sweep γ̇ or κ_S, Ca down",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('+'), NONE), (KeyCode::Char('='), NONE)],
+        label: "+",
+        action: Action::MorePoints,
+        help: "more points in next sweep",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('-'), NONE)],
+        label: "-",
+        action: Action::FewerPoints,
+        help: "fewer points in next sweep",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('x'), NONE)],
+        label: "x",
+        action: Action::StopSweep,
+        help: "stop the sweep",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('o'), NONE)],
+        label: "o",
+        action: Action::OpenPicker,
+        help: "open another preset",
+    },
+    Binding {
         keys: &[(KeyCode::Char('?'), NONE), (KeyCode::F(1), NONE)],
         label: "?",
         action: Action::ToggleHelp,
@@ -147,13 +203,13 @@ pub const KEYMAP: &[Binding] = &[
         keys: &[(KeyCode::Char('q'), NONE)],
         label: "q",
         action: Action::Quit,
-        help: "quit, keeping the results (exit 0)",
+        help: "quit, results kept (exit 0)",
     },
     Binding {
         keys: &[(KeyCode::Char('c'), CTRL)],
         label: "Ctrl-C",
         action: Action::Interrupt,
-        help: "interrupt: snapshot + results (exit 130)",
+        help: "snapshot + results (exit 130)",
     },
 ];
 

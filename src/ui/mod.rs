@@ -8,15 +8,17 @@
 //! error, and panic (ratatui's panic hook).
 
 pub mod app;
+mod edit;
 mod hangup;
+mod jobs;
 pub mod keys;
+mod params;
+pub mod picker;
+mod session;
+mod sweep;
 pub mod view;
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::TryRecvError;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use ratatui::crossterm::event::{self, Event as TermEvent};
@@ -24,18 +26,15 @@ use ratatui::crossterm::event::{self, Event as TermEvent};
 use crate::check::Check;
 use crate::headless::signals::{SIGHUP, SIGINT};
 use crate::headless::{self, AppError, RunRequest};
-use crate::observe::Observer;
-use crate::preset::Plan;
-use crate::runner::{self, Command, Event, Outcome, RunHandle, RunOptions, StopReason};
-use crate::scene::World;
-use app::{App, ColorMode, Effect, Level, Quit, RunState};
+use app::{App, ColorMode, Level, Quit, RunState};
+use session::Session;
 
 /// Time between frames drawn (and between frames asked of the solver).
 pub const FRAME: Duration = Duration::from_millis(100);
 /// Longest wait for a key before the runner events are drained again.
 pub const TICK: Duration = Duration::from_millis(25);
-/// Most runner events folded in per tick (keeps keys responsive under a flood of samples).
-const EVENTS_PER_TICK: usize = 10_000;
+/// Minutes between autosave snapshots unless `--autosave` says otherwise.
+pub const AUTOSAVE_MINUTES: f64 = 5.0;
 
 /// Opens the workbench on a request's preset (with its `--set`s and `--force`), or on the
 /// snapshot of `--resume`, and runs it until `q` (exit code 0), Ctrl-C (130), SIGTERM (143)
@@ -43,6 +42,12 @@ const EVENTS_PER_TICK: usize = 10_000;
 /// are written into its run folder before leaving; a signal also writes a snapshot and
 /// `RESUME.txt`.
 pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
+    run_workbench(req, None)
+}
+
+/// [`run_tui`] with the minutes between autosave snapshots (None: [`AUTOSAVE_MINUTES`];
+/// 0: none).
+pub fn run_workbench(req: &RunRequest, autosave_minutes: Option<f64>) -> Result<i32, AppError> {
     // The preset and the stability check first: their errors do not need a terminal.
     let (plan, resumed) = match req.resume.as_deref() {
         Some(snap) => {
@@ -89,24 +94,33 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
     // Raw mode turns Ctrl-C into a key; the handlers catch SIGINT sent from elsewhere, SIGTERM
     // and SIGHUP, which the event loop then treats like Ctrl-C (snapshot, results, exit).
     headless::signals::install();
-    let cancel = Arc::new(AtomicBool::new(false));
-    let (world, observer) = match resumed {
-        Some((w, o)) => (w, Some(o)),
-        None => (
-            World::new(&plan).map_err(|e| AppError::Refused(e.to_string()))?,
-            None,
-        ),
+    let minutes = autosave_minutes.unwrap_or(AUTOSAVE_MINUTES);
+    let autosave = if minutes == 0.0 {
+        None
+    } else if minutes.is_finite() && minutes > 0.0 {
+        Some(Duration::from_secs_f64(minutes * 60.0))
+    } else {
+        return Err(AppError::BadInput(format!(
+            "--autosave {minutes}: give the minutes between autosaves, > 0, or 0 for none"
+        )));
     };
-    let (mut session, columns, first) =
-        Session::start(&plan, world, observer, req.out.as_deref(), cancel)?;
+    let mut session = Session::new(&plan, req.out.as_deref(), autosave)?;
     let mut app = App::new(
         &plan.name,
         &session.dir,
-        columns,
+        Vec::new(),
         plan.total_steps(),
-        Some(first),
+        None,
         ColorMode::from_env(),
     );
+    app.mark = Some(session::mark_strain(&plan));
+    match resumed {
+        Some((w, o)) => session.launch(w, Some(o), &mut app),
+        None => {
+            app.state = RunState::Starting;
+            session.build_first(&mut app);
+        }
+    }
     if !warnings.is_empty() {
         app.say(Level::Warn, format!("warning: {}", warnings.join(" · ")));
     } else {
@@ -128,8 +142,9 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
     event_loop(&mut terminal, &mut app, &mut session);
     watch.stop();
     let quit = app.quit.unwrap_or(Quit::Normal);
-    if quit.signal() != Some(SIGHUP) {
+    if quit.signal() != Some(SIGHUP) && session.fatal.is_none() {
         app.state = RunState::Stopping;
+        app.busy = None;
         app.say(Level::Info, "stopping: writing the results…");
         let _ = terminal.draw(|f| view::render(&app, f.area(), f.buffer_mut()));
     }
@@ -137,13 +152,17 @@ pub fn run_tui(req: &RunRequest) -> Result<i32, AppError> {
     drop(terminal);
     // Restoring a terminal that has gone away fails: nothing is left to restore then.
     let _ = ratatui::try_restore();
+    if let Some(e) = session.fatal.take() {
+        return Err(e);
+    }
     let notes = finished?;
     for n in &notes {
         note!("{n}");
     }
-    match quit.signal() {
-        None => note!("rheoscope: results in {}", session.dir.display()),
-        Some(sig) => note!(
+    match (quit.signal(), session.has_results()) {
+        (_, false) => {}
+        (None, true) => note!("rheoscope: results in {}", session.dir.display()),
+        (Some(sig), true) => note!(
             "rheoscope: interrupted by {}; results so far are in {}",
             headless::signals::name(sig),
             session.dir.display()
@@ -180,6 +199,11 @@ fn event_loop_io(
             // Everything the terminal has queued, then draw once.
             loop {
                 match event::read()? {
+                    TermEvent::Key(k) if app.picker.is_some() => {
+                        let effects = app.picker_key(k);
+                        session.carry_out(effects, app);
+                        redraw_now = true;
+                    }
                     TermEvent::Key(k) => {
                         if let Some(a) = keys::action_of(k) {
                             let effects = app.update(a);
@@ -195,7 +219,7 @@ fn event_loop_io(
                 }
             }
         }
-        session.drain(app);
+        session.tick(app);
         if let (Some(sig), None) = (headless::signals::pending(), app.quit) {
             app.quit = Some(if sig == SIGINT {
                 Quit::Interrupt
@@ -206,220 +230,5 @@ fn event_loop_io(
         if app.quit.is_some() {
             return Ok(());
         }
-    }
-}
-
-/// One run: the solver thread while it runs, its outcome once it ended.
-struct Session {
-    handle: Option<RunHandle>,
-    outcome: Option<Outcome>,
-    /// The plan a restart (`r`) starts from.
-    plan: Plan,
-    dir: PathBuf,
-    out: Option<PathBuf>,
-    cancel: Arc<AtomicBool>,
-    /// The run folder's lock, held while the session writes there.
-    lock: Option<crate::io::lock::RunLock>,
-    /// The results of the ended run are on disk.
-    written: bool,
-}
-
-impl Session {
-    /// Starts the solver on a world (and the observer of a resumed run); returns the sample
-    /// columns and the first frame.
-    fn start(
-        plan: &Plan,
-        world: World,
-        observer: Option<Observer>,
-        out: Option<&Path>,
-        cancel: Arc<AtomicBool>,
-    ) -> Result<(Session, Vec<String>, runner::Frame), AppError> {
-        let columns = Observer::for_world(&world).columns().to_vec();
-        let first = runner::frame(&world, 0);
-        let dir = crate::io::run_dir(out, &plan.name)?;
-        let (lock, _took_over) = crate::io::lock::acquire(&dir)?;
-        cancel.store(false, Ordering::SeqCst);
-        let opts = RunOptions {
-            total_steps: plan.total_steps(),
-            cancel: cancel.clone(),
-            paused: false,
-            out_dir: dir.clone(),
-            frame_every: Some(FRAME),
-        };
-        let handle = match observer {
-            Some(o) => runner::spawn_with(world, o, opts),
-            None => runner::spawn(world, opts),
-        };
-        Ok((
-            Session {
-                handle: Some(handle),
-                outcome: None,
-                plan: plan.clone(),
-                dir,
-                out: out.map(Path::to_path_buf),
-                cancel,
-                lock: Some(lock),
-                written: false,
-            },
-            columns,
-            first,
-        ))
-    }
-
-    /// A new run of the session's plan from its start (`r` after the run ended): checked like
-    /// a new run, memory included, with the old run's state released first.
-    fn restart(&mut self) -> Result<(Session, runner::Frame), AppError> {
-        let plan = self.plan.clone();
-        headless::guard(&plan, false, true)?;
-        self.outcome = None;
-        self.lock = None;
-        let world = World::new(&plan).map_err(|e| AppError::Refused(e.to_string()))?;
-        let (s, _, first) =
-            Session::start(&plan, world, None, self.out.as_deref(), self.cancel.clone())?;
-        Ok((s, first))
-    }
-
-    /// Stops the solver without writing anything (the terminal could not be opened).
-    fn abandon(&mut self) {
-        if let Some(h) = self.handle.take() {
-            let _ = h.commands.send(Command::Stop);
-            let _ = h.join();
-        }
-    }
-
-    fn carry_out(&mut self, effects: Vec<Effect>, app: &mut App) {
-        for e in effects {
-            match e {
-                Effect::Send(cmd) => match &self.handle {
-                    Some(h) if h.commands.send(cmd).is_ok() => {}
-                    _ => app.say(Level::Warn, "the solver has stopped: r starts a new run"),
-                },
-                Effect::WriteResults => match &self.outcome {
-                    Some(o) => match headless::write_results(&self.dir, o) {
-                        Ok(files) => app.say(
-                            Level::Good,
-                            format!("wrote {} files to {}", files.len(), self.dir.display()),
-                        ),
-                        Err(e) => app.say(Level::Error, format!("export failed: {e}")),
-                    },
-                    None => app.say(Level::Warn, "nothing to export yet"),
-                },
-                Effect::Respawn => {
-                    if self.handle.is_some() {
-                        continue;
-                    }
-                    match self.restart() {
-                        Ok((s, first)) => {
-                            *self = s;
-                            app.respawned(&self.dir, self.plan.total_steps(), Some(first));
-                        }
-                        Err(e) => app.say(Level::Error, format!("cannot restart: {e}")),
-                    }
-                }
-            }
-        }
-    }
-
-    /// Folds the solver's events into the app; when the run ended, joins the solver and
-    /// writes its results.
-    fn drain(&mut self, app: &mut App) {
-        let Some(h) = &self.handle else {
-            return;
-        };
-        let mut ended = false;
-        for _ in 0..EVENTS_PER_TICK {
-            match h.events.try_recv() {
-                Ok(ev) => {
-                    let last = matches!(ev, Event::Finished(_));
-                    app.on_event(ev);
-                    if last {
-                        ended = true;
-                        break;
-                    }
-                }
-                Err(TryRecvError::Empty) => break,
-                // The solver thread died: joining re-raises its panic here, where the panic
-                // hook restores the terminal.
-                Err(TryRecvError::Disconnected) => {
-                    ended = true;
-                    break;
-                }
-            }
-        }
-        if !ended {
-            return;
-        }
-        let outcome = self.handle.take().expect("checked").join();
-        if app.quit.is_none() {
-            match headless::write_results(&self.dir, &outcome) {
-                Ok(_) => {
-                    let what = match outcome.reason {
-                        StopReason::Completed => "run complete".to_string(),
-                        StopReason::Interrupted => "run stopped".to_string(),
-                        StopReason::Unstable => {
-                            let health = outcome
-                                .summary()
-                                .get("health")
-                                .and_then(|h| h.as_str().map(str::to_string))
-                                .unwrap_or_else(|| "a health check failed".into());
-                            format!("run stopped: {health}")
-                        }
-                    };
-                    app.say(
-                        if outcome.reason == StopReason::Unstable {
-                            Level::Error
-                        } else {
-                            Level::Good
-                        },
-                        format!(
-                            "{what} at γ̇t {:.2}; results in {} · r runs again, q quits",
-                            outcome.world.strain,
-                            self.dir.display()
-                        ),
-                    );
-                    self.written = true;
-                }
-                Err(e) => app.say(Level::Error, format!("writing the results failed: {e}")),
-            }
-        }
-        self.outcome = Some(outcome);
-    }
-
-    /// Ends the run (snapshot first on an interrupt or signal) and writes its results, and
-    /// for a signal `RESUME.txt`; returns lines for stderr.
-    fn finish(&mut self, quit: Quit) -> Result<Vec<String>, AppError> {
-        let mut notes = Vec::new();
-        let mut snapshot = None;
-        if let Some(h) = self.handle.take() {
-            if quit.signal().is_some() {
-                let _ = h.commands.send(Command::Snapshot);
-            }
-            let _ = h.commands.send(Command::Stop);
-            for ev in h.events.iter() {
-                match ev {
-                    Event::Snapshot(p) => {
-                        notes.push(format!("snapshot: {}", p.display()));
-                        snapshot = Some(p);
-                    }
-                    Event::Error(e) => notes.push(format!("warning: {e}")),
-                    Event::Finished(_) => break,
-                    _ => {}
-                }
-            }
-            self.outcome = Some(h.join());
-            self.written = false;
-        } else if quit.signal().is_some() {
-            notes.push("no snapshot: the run had already ended".into());
-        }
-        if let (Some(o), false) = (&self.outcome, self.written) {
-            headless::write_results(&self.dir, o)?;
-            self.written = true;
-        }
-        if let (Some(sig), Some(snap), Some(o)) = (quit.signal(), &snapshot, &self.outcome) {
-            let cmd = headless::resume_note(&self.dir, snap, o, sig)?;
-            notes.push(format!("continue with: {cmd}"));
-        }
-        self.lock = None;
-        Ok(notes)
     }
 }

@@ -13,7 +13,7 @@ use ratatui::widgets::{
     Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Widget, Wrap,
 };
 
-use super::app::{App, ColorMode, Level, Param, RunState, EDITABLE};
+use super::app::{App, ColorMode, Level, RunState, WINDOW_STRAIN};
 use super::keys::KEYMAP;
 use crate::runner::StopReason;
 
@@ -27,7 +27,7 @@ const CURVES: &[(&str, &str)] = &[
 
 /// Styles for one colour mode: basic named colours, or modifiers only.
 #[derive(Clone, Copy)]
-struct Palette {
+pub(super) struct Palette {
     mono: bool,
 }
 
@@ -38,7 +38,7 @@ impl Palette {
         }
     }
     /// A foreground colour, or nothing in mono.
-    fn fg(&self, c: Color) -> Style {
+    pub(super) fn fg(&self, c: Color) -> Style {
         if self.mono {
             Style::default()
         } else {
@@ -46,7 +46,7 @@ impl Palette {
         }
     }
     /// A colour for canvas shapes.
-    fn color(&self, c: Color) -> Color {
+    pub(super) fn color(&self, c: Color) -> Color {
         if self.mono {
             Color::Reset
         } else {
@@ -55,6 +55,7 @@ impl Palette {
     }
     fn state(&self, s: RunState) -> Style {
         let c = match s {
+            RunState::Starting => Color::Yellow,
             RunState::Running => Color::Green,
             RunState::Paused => Color::Yellow,
             RunState::Stopping => Color::Yellow,
@@ -83,14 +84,14 @@ impl Palette {
             (false, Level::Error) => Style::default().fg(Color::Red).add_modifier(Modifier::BOLD),
         }
     }
-    fn dim(&self) -> Style {
+    pub(super) fn dim(&self) -> Style {
         if self.mono {
             Style::default().add_modifier(Modifier::DIM)
         } else {
             Style::default().fg(Color::DarkGray)
         }
     }
-    fn title(&self) -> Style {
+    pub(super) fn title(&self) -> Style {
         Style::default().add_modifier(Modifier::BOLD)
     }
 }
@@ -140,13 +141,27 @@ pub fn render(app: &App, area: Rect, buf: &mut Buffer) {
     let params_w = (area.width * 45 / 100).clamp(46.min(area.width), 60);
     let [params, cell] =
         Layout::horizontal([Constraint::Length(params_w), Constraint::Min(10)]).areas(top);
-    render_params(app, pal, params, buf);
-    render_cell(app, pal, cell, buf);
+    super::params::render_params(app, pal, params, buf);
+    if app.phase {
+        super::sweep::render_phase(app, pal, cell, buf);
+    } else {
+        render_cell(app, pal, cell, buf);
+    }
     render_charts(app, pal, charts, buf);
     render_message(app, pal, message, buf);
     if app.help {
         render_help(app, pal, area, buf);
     }
+    if let Some(p) = &app.picker {
+        p.render(pal, area, buf);
+    }
+}
+
+/// The line for work under way off the UI thread, if any.
+fn busy_text(app: &App) -> Option<String> {
+    app.busy
+        .as_ref()
+        .map(|(what, secs)| format!("… {what}: {secs} s · q quits"))
 }
 
 fn message_text(app: &App) -> Option<String> {
@@ -161,19 +176,23 @@ fn message_text(app: &App) -> Option<String> {
     })
 }
 
+/// Rows of the message line: the message (wrapped, at most 2 or 3 rows), and one more for
+/// work under way.
 fn message_height(app: &App, area: Rect) -> u16 {
     let max = if area.height >= 32 { 3 } else { 2 };
+    let busy = u16::from(app.busy.is_some());
     match message_text(app) {
         Some(t) if area.width > 0 => {
             let n = t.chars().count().div_ceil(area.width as usize).max(1);
-            (n as u16).min(max)
+            (n as u16).min(max) + busy
         }
-        _ => 1,
+        _ => 1 + busy,
     }
 }
 
 fn render_header(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
     let icon = match app.state {
+        RunState::Starting => "…",
         RunState::Running => "▶",
         RunState::Paused => "‖",
         RunState::Stopping => "…",
@@ -207,109 +226,7 @@ fn render_header(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
     Paragraph::new(Line::from(spans)).render(area, buf);
 }
 
-/// One parameter row: selection mark, edit mark, name, lattice value, physical value, extra.
-struct Row {
-    param: Option<Param>,
-    name: String,
-    value: String,
-    physical: String,
-    extra: String,
-}
-
-fn param_rows(app: &App) -> Vec<Row> {
-    let Some(p) = app.params() else {
-        return Vec::new();
-    };
-    let opt = |x: Option<f64>| x.map(num).unwrap_or_else(|| "–".into());
-    let mut rows = vec![Row {
-        param: Some(Param::ShearRate),
-        name: "shear rate γ̇".into(),
-        value: num(p.shear_rate),
-        physical: p
-            .shear_rate_unit
-            .map(|u| format!("{} 1/s", num(p.shear_rate * u)))
-            .unwrap_or_default(),
-        extra: String::new(),
-    }];
-    if p.ca.is_some() {
-        rows.push(Row {
-            param: None,
-            name: "  Ca".into(),
-            value: opt(p.ca),
-            physical: format!("Ca* {}", opt(p.ca_eff)),
-            extra: String::new(),
-        });
-    }
-    rows.push(Row {
-        param: Some(Param::KappaS),
-        name: "κ_S shear".into(),
-        value: opt(p.kappa_s),
-        physical: match (p.kappa_s, p.kappa_s_unit) {
-            (Some(k), Some(u)) => format!("{} µN/m", num(k * u * 1e6)),
-            _ => String::new(),
-        },
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: None,
-        name: "  κ_B/κ_S r²".into(),
-        value: opt(p.reduced_bending),
-        physical: String::new(),
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: Some(Param::KappaB),
-        name: "κ_B bending".into(),
-        value: opt(p.kappa_b),
-        physical: String::new(),
-        extra: if app.lock_bending {
-            "locked".into()
-        } else {
-            "free".into()
-        },
-    });
-    rows.push(Row {
-        param: None,
-        name: "haematocrit".into(),
-        value: p
-            .hematocrit
-            .map(|h| format!("{:.2} %", 100.0 * h))
-            .unwrap_or_else(|| "–".into()),
-        physical: String::new(),
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: None,
-        name: "τ".into(),
-        value: format!("{:.3}", p.tau),
-        physical: String::new(),
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: None,
-        name: "wall Mach".into(),
-        value: num(p.wall_mach),
-        physical: String::new(),
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: None,
-        name: "kernel".into(),
-        value: p.kernel.clone(),
-        physical: String::new(),
-        extra: String::new(),
-    });
-    rows.push(Row {
-        param: Some(Param::SampleEvery),
-        name: "sample every".into(),
-        value: format!("{}", p.sample_every),
-        physical: "steps".into(),
-        extra: String::new(),
-    });
-    rows
-}
-
-fn pad(s: &str, w: usize) -> String {
+pub(super) fn pad(s: &str, w: usize) -> String {
     let n = s.chars().filter(|c| !is_combining(*c)).count();
     if n >= w {
         s.to_string()
@@ -320,78 +237,6 @@ fn pad(s: &str, w: usize) -> String {
 
 fn is_combining(c: char) -> bool {
     ('\u{0300}'..='\u{036f}').contains(&c)
-}
-
-fn render_params(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
-    let block = Block::default()
-        .borders(Borders::ALL)
-        .title(Span::styled(" parameters ", pal.title()))
-        .title(Span::styled("± editable ", pal.dim()).into_right_aligned_line());
-    let inner = block.inner(area);
-    block.render(area, buf);
-    let rows = param_rows(app);
-    if rows.is_empty() {
-        Paragraph::new("waiting for the first frame…").render(inner, buf);
-        return;
-    }
-    let sel = app.selected_param();
-    let lines: Vec<Line> = rows
-        .iter()
-        .map(|r| {
-            let selected = r.param == Some(sel);
-            let edit = match r.param {
-                Some(p) => {
-                    let i = EDITABLE.iter().position(|e| *e == p).unwrap_or(0);
-                    if app.pending[i].is_some() {
-                        "…"
-                    } else {
-                        "±"
-                    }
-                }
-                None => " ",
-            };
-            let mark = if selected { "▶" } else { " " };
-            let row_style = if selected {
-                Style::default().add_modifier(Modifier::REVERSED)
-            } else {
-                Style::default()
-            };
-            let value_style = if r.param.is_some() {
-                pal.fg(Color::Cyan).add_modifier(Modifier::BOLD)
-            } else {
-                Style::default()
-            };
-            let mut spans = vec![
-                Span::raw(format!("{mark}{edit} ")),
-                Span::raw(pad(&r.name, 13)),
-                Span::styled(pad(&r.value, 9), value_style),
-                Span::raw(" "),
-                Span::styled(pad(&r.physical, 12), pal.fg(Color::Green)),
-            ];
-            if !r.extra.is_empty() {
-                let st = if r.extra == "locked" {
-                    pal.fg(Color::Yellow)
-                } else {
-                    pal.dim()
-                };
-                spans.push(Span::styled(r.extra.clone(), st));
-            }
-            Line::from(spans).style(row_style)
-        })
-        .collect();
-    let mut lines = lines;
-    if inner.height as usize >= lines.len() + 3 {
-        lines.push(Line::raw(""));
-        lines.push(Line::styled(
-            " ↑↓ choose · ←→ ×1.25 · Shift+←→ ×1.05",
-            pal.dim(),
-        ));
-        lines.push(Line::styled(
-            " values show once the solver applied them",
-            pal.dim(),
-        ));
-    }
-    Paragraph::new(lines).render(inner, buf);
 }
 
 fn render_cell(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
@@ -405,9 +250,12 @@ fn render_cell(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
     } else {
         " cell ".to_string()
     };
-    let block = Block::default()
+    let mut block = Block::default()
         .borders(Borders::ALL)
         .title(Span::styled(title, pal.title()));
+    if let Some(c) = super::sweep::countdown(app) {
+        block = block.title_bottom(Line::from(Span::styled(c, pal.fg(Color::Yellow))));
+    }
     let inner = block.inner(area);
     let outline = app.frame.as_ref().map(|f| &f.outline[..]).unwrap_or(&[]);
     if outline.is_empty() || inner.width < 4 || inner.height < 3 {
@@ -482,7 +330,12 @@ fn render_charts(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
         let b = Block::default().borders(Borders::ALL).title(" curves ");
         let inner = b.inner(area);
         b.render(area, buf);
-        Paragraph::new("no time series in this scene").render(inner, buf);
+        let text = if app.state == RunState::Starting {
+            "building the scene (packing the cells)…"
+        } else {
+            "no time series in this scene"
+        };
+        Paragraph::new(text).render(inner, buf);
         return;
     }
     let areas: Vec<Rect> = if area.width >= 160 && cols.len() >= 4 {
@@ -524,11 +377,13 @@ fn render_chart(
     let mut data = app.series(col);
     let last = app.last(col);
     let head = format!(" {title} {} ", last.map(num).unwrap_or_else(|| "–".into()));
-    let x0 = app.samples.first().map(|s| s.strain).unwrap_or(0.0);
-    let x1 = app
-        .strain
-        .max(x0 + 0.5)
-        .max(data.last().map(|d| d.0).unwrap_or(0.0));
+    // A window of the latest WINDOW_STRAIN that scrolls; the preset's length shows within it.
+    let newest = app.strain.max(data.last().map(|d| d.0).unwrap_or(0.0));
+    let first = app.samples.front().map(|s| s.strain).unwrap_or(0.0);
+    let x0 = first.max(newest - WINDOW_STRAIN);
+    data.retain(|p| p.0 >= x0);
+    let mark = app.mark.filter(|m| *m > x0 && *m - x0 <= WINDOW_STRAIN);
+    let x1 = newest.max(x0 + 0.5).max(mark.unwrap_or(0.0));
     let mut block = Block::default()
         .borders(Borders::ALL)
         .title(Span::styled(head, pal.title().patch(pal.fg(color))));
@@ -574,6 +429,7 @@ fn render_chart(
         .filter(|x| **x >= x0 && **x <= x1)
         .map(|x| [(*x, lo), (*x, hi)])
         .collect();
+    let end: Vec<[(f64, f64); 2]> = mark.iter().map(|x| [(*x, lo), (*x, hi)]).collect();
     let mut sets: Vec<Dataset> = marks
         .iter()
         .map(|m| {
@@ -583,6 +439,13 @@ fn render_chart(
                 .style(pal.fg(Color::Yellow))
                 .data(m)
         })
+        .chain(end.iter().map(|m| {
+            Dataset::default()
+                .marker(Marker::Dot)
+                .graph_type(GraphType::Line)
+                .style(pal.dim())
+                .data(m)
+        }))
         .collect();
     sets.push(
         Dataset::default()
@@ -614,6 +477,12 @@ fn render_chart(
 }
 
 fn render_message(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
+    let mut area = area;
+    if let Some(b) = busy_text(app) {
+        let [top, rest] = Layout::vertical([Constraint::Length(1), Constraint::Min(0)]).areas(area);
+        Paragraph::new(Line::from(Span::styled(b, pal.level(Level::Warn)))).render(top, buf);
+        area = rest;
+    }
     let line = match (&app.message, message_text(app)) {
         (Some(m), Some(t)) => Line::from(Span::styled(t, pal.level(m.level))),
         _ => Line::from(Span::styled(
@@ -627,18 +496,31 @@ fn render_message(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
 }
 
 fn render_help(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
-    let mut lines: Vec<Line> = KEYMAP
-        .iter()
-        .map(|b| {
-            Line::from(vec![
-                Span::styled(
-                    format!("{:>8}  ", b.label),
-                    pal.title().patch(pal.fg(Color::Cyan)),
-                ),
-                Span::raw(b.help),
-            ])
-        })
-        .collect();
+    let key = pal.title().patch(pal.fg(Color::Cyan));
+    let mut lines: Vec<Line> = if area.height as usize >= KEYMAP.len() + 8 {
+        KEYMAP
+            .iter()
+            .map(|b| {
+                Line::from(vec![
+                    Span::styled(format!("{:>8}  ", b.label), key),
+                    Span::raw(b.help),
+                ])
+            })
+            .collect()
+    } else {
+        // Two columns of keys when one does not fit.
+        let half = KEYMAP.len().div_ceil(2);
+        (0..half)
+            .map(|i| {
+                let mut spans = Vec::new();
+                for b in [KEYMAP.get(i), KEYMAP.get(i + half)].into_iter().flatten() {
+                    spans.push(Span::styled(format!("{:>7} ", b.label), key));
+                    spans.push(Span::raw(pad(b.help, 29)));
+                }
+                Line::from(spans)
+            })
+            .collect()
+    };
     let notes = [
         "± editable while running: γ̇, κ_S, κ_B, sample interval; rest read-only",
         "a value shows once the solver applied it; • marks changes on curves",
@@ -651,7 +533,7 @@ fn render_help(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
         Span::raw("run folder: "),
         Span::styled(app.run_dir.display().to_string(), pal.fg(Color::Green)),
     ]));
-    let w = area.width.saturating_sub(4).min(72);
+    let w = area.width.saturating_sub(4).min(76);
     let h = (lines.len() as u16 + 2).min(area.height.saturating_sub(2));
     let x = area.x + (area.width.saturating_sub(w)) / 2;
     let y = area.y + (area.height.saturating_sub(h)) / 2;
