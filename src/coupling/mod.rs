@@ -144,7 +144,7 @@ impl<const N: usize> Stencil<N> {
                 i0.rem_euclid(m)
             } as usize;
             for m in 0..N {
-                w[m] = kernel.phi(pos[d] - ((i0 + m as i64) as f64 + 0.5));
+                w[m] = kernel.phi(pos[d] - (i0.saturating_add(m as i64) as f64 + 0.5));
                 idx[m] = i;
                 i += 1;
                 if i == size[d] {
@@ -155,7 +155,8 @@ impl<const N: usize> Stencil<N> {
         let (k0, top) = (kernel.first(pos[2]), size[2] as i64 - 1);
         let mut sum = 0.0;
         for m in 0..N {
-            let k = k0 + m as i64;
+            // Saturating: a vertex at an infinite z (a run blown up) stays in its slab's planes.
+            let k = k0.saturating_add(m as i64);
             if (0..=top).contains(&k) {
                 s.wz[m] = kernel.phi(pos[2] - (k as f64 + 0.5));
                 sum += s.wz[m];
@@ -641,6 +642,28 @@ mod tests {
             Kernel::Phi2 => Stencil::<2>::new(pos, size).for_each(size, f),
             Kernel::Phi3 => Stencil::<3>::new(pos, size).for_each(size, f),
             Kernel::Phi4 => Stencil::<4>::new(pos, size).for_each(size, f),
+        }
+    }
+
+    /// A vertex blown to an infinite or huge coordinate (a run that exploded, timed by the cost
+    /// calibration) spreads without a panic, in a box taller than one slab: its stencil's z
+    /// planes stay inside the box and in its own slab's.
+    #[test]
+    fn a_vertex_at_infinity_spreads_without_a_panic() {
+        let size = [8, 8, 3 * SLAB + 5];
+        let n = size.iter().product::<usize>();
+        let positions = vec![
+            [3.2, 4.1, f64::INFINITY],
+            [1e300, -1e300, 1e300],
+            [2.0, 2.0, f64::NEG_INFINITY],
+            [f64::NAN, 1.0, 2.0],
+            [3.0, 3.0, 7.5],
+        ];
+        let forces = vec![[1e-3; 3]; positions.len()];
+        for k in KERNELS {
+            let mut c = Coupler::default();
+            let (mut fx, mut fy, mut fz) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            c.spread(k, size, &positions, &forces, &mut fx, &mut fy, &mut fz);
         }
     }
 
