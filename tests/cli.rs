@@ -134,7 +134,9 @@ fn missing_preset_and_bad_size_exit_2() {
 fn couette_run_writes_summary_and_timeseries() {
     let dir = std::env::temp_dir().join(format!("rheoscope-cli-{}", std::process::id()));
     let _ = fs::remove_dir_all(&dir);
+    // One thread: the summary must say so (its rates hold for that many cores).
     let out = rheoscope()
+        .env("RAYON_NUM_THREADS", "1")
         .args(["run", "couette", "--quiet", "--out"])
         .arg(&dir)
         .output()
@@ -147,6 +149,7 @@ fn couette_run_writes_summary_and_timeseries() {
     );
     let s: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["threads"], 1, "summary.json's threads");
     for k in [
         "couette_error",
         "wall_stress",

@@ -144,6 +144,8 @@ pub struct Outcome {
     pub steps_run: u64,
     /// The health check that stopped the run, if one did.
     pub health: Option<String>,
+    /// The threads of the pool that stepped.
+    pub threads: usize,
 }
 
 impl Outcome {
@@ -153,8 +155,7 @@ impl Outcome {
             &self.world,
             &self.observer,
             self.reason,
-            self.wall_seconds,
-            self.steps_run,
+            (self.wall_seconds, self.steps_run, self.threads),
             self.health.as_deref(),
         )
     }
@@ -170,13 +171,13 @@ impl Outcome {
     }
 }
 
-/// The `summary.json` object of a run: `steps_run` steps stepped in `wall_seconds`.
+/// The `summary.json` object of a run: `steps_run` steps stepped in `wall_seconds` on
+/// `threads` threads.
 pub fn summary(
     w: &World,
     observer: &Observer,
     reason: StopReason,
-    wall_seconds: f64,
-    steps_run: u64,
+    (wall_seconds, steps_run, threads): (f64, u64, usize),
     health: Option<&str>,
 ) -> Map<String, Value> {
     let mut m = Map::new();
@@ -192,6 +193,7 @@ pub fn summary(
     };
     m.insert("steps_per_second".into(), json!(sps));
     m.insert("mlups".into(), json!(sps * w.plan.nodes() as f64 / 1e6));
+    m.insert("threads".into(), json!(threads));
     if let Some(b) = w.plan.box_size {
         m.insert("box".into(), json!(b));
     }
@@ -372,8 +374,7 @@ pub fn run_loop_with(
                             &world,
                             &observer,
                             reason,
-                            stepping.as_secs_f64(),
-                            0,
+                            (stepping.as_secs_f64(), 0, rayon::current_num_threads()),
                             None,
                         ),
                     };
@@ -528,6 +529,7 @@ pub fn run_loop_with(
         reason,
         wall_seconds: stepping.as_secs_f64(),
         health: health_issue,
+        threads: rayon::current_num_threads(),
     }
 }
 

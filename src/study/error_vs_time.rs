@@ -99,6 +99,8 @@ pub struct Row {
     pub error: f64,
     /// Wall-clock seconds of the run.
     pub wall_seconds: f64,
+    /// The threads the run stepped on (its wall seconds hold for that many cores).
+    pub cores: usize,
     /// The measured quantity: ν (a), D (b), ω̄/γ̇ (c).
     pub value: f64,
     /// Its reference: ν, (25/4) Ca, ω̄_ref/γ̇.
@@ -483,6 +485,11 @@ fn get_f(s: &serde_json::Value, k: &str) -> f64 {
     s.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN)
 }
 
+/// The threads a run folder's summary says it stepped on (0 when the summary predates the key).
+fn cores_of(s: &serde_json::Value) -> usize {
+    s.get("threads").and_then(|v| v.as_u64()).unwrap_or(0) as usize
+}
+
 fn size_of(s: &serde_json::Value) -> f64 {
     s.get("box")
         .and_then(|b| b.as_array())
@@ -513,6 +520,7 @@ fn failed_row(case: &str, setting: String) -> Row {
         setting,
         error: f64::NAN,
         wall_seconds: f64::NAN,
+        cores: 0,
         value: f64::NAN,
         reference: f64::NAN,
         extra: f64::NAN,
@@ -544,6 +552,7 @@ pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<R
             setting: label,
             error: (nu_fit - nu).abs() / nu,
             wall_seconds: wall,
+            cores: rayon::current_num_threads(),
             value: nu_fit,
             reference: nu,
             extra: f64::NAN,
@@ -565,6 +574,7 @@ pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<R
                     setting: label,
                     error: (d - d_th).abs() / d_th,
                     wall_seconds: get_f(&sum, "wall_seconds"),
+                    cores: cores_of(&sum),
                     value: d,
                     reference: d_th,
                     extra: change,
@@ -592,6 +602,7 @@ pub fn error_vs_time(quick: bool, rerun_stale: bool, out: &Path) -> Result<Vec<R
                     setting: label,
                     error: f64::NAN,
                     wall_seconds: get_f(&sum, "wall_seconds"),
+                    cores: cores_of(&sum),
                     value: get_f(&sum, "omega_over_shear"),
                     reference: f64::NAN,
                     extra: f64::NAN,
@@ -638,12 +649,12 @@ pub fn costliest_and_best(rows: &[Row], case: &str) -> Option<(String, String)> 
 }
 
 fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError> {
-    let mut csv = String::from("case,setting,error,wall_seconds\n");
+    let mut csv = String::from("case,setting,error,wall_seconds,cores\n");
     for r in rows {
         let _ = writeln!(
             csv,
-            "{},{},{:e},{:.6}",
-            r.case, r.setting, r.error, r.wall_seconds
+            "{},{},{:e},{:.6},{}",
+            r.case, r.setting, r.error, r.wall_seconds, r.cores
         );
     }
     let f = |x: f64, d: usize| {
@@ -655,11 +666,11 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
     };
     let (rs, rw) = lad.rbc_strain;
     let mut md = format!(
-        "Error against wall-clock time ({}; wall seconds on a loaded 2-core machine, updates = nodes × steps).\n\n\
+        "Error against wall-clock time ({}; wall seconds on the `cores` threads each run had, updates = nodes × steps).\n\n\
          - shear-wave: lowest no-slip shear mode in 16×4×L_z, τ = {SHEAR_WAVE_TAU}; error |ν_fit − ν|/ν.\n\
          - capsule: sphere, Skalak C = 1, no bending, Ca = η γ̇ r/κ_S = {CAPSULE_CA} (κ_S = E_s = 3 G_s), Re = {CAPSULE_RE}, τ = {CAPSULE_TAU}, box 6r×5r×8r, strain {}; D = (a − c)/(a + c) over the last half strain unit; error |D − (25/4) Ca|/((25/4) Ca), (25/4) Ca = {:.4}; \"ΔD\" is D's relative change over the last strain unit (steady: < 1 %).\n\
          - rbc: soft RBC (κ_S = 0.02, reduced bending 2.5e-3, Re ≤ 0.15), Ca = {RBC_CA}, box 6r×4r×6r, strain {rs} (averages after {rw}); error |ω̄ − ω̄_ref|/ω̄_ref against the finest run, r = {}{}; \"Δθ̄\" = |θ̄ − θ̄_ref|.\n\n\
-         | case | setting | error | wall s | updates | value | reference | ΔD / Δθ̄ (°) | θ̄ (°) | note |\n|---|---|---|---|---|---|---|---|---|---|\n",
+         | case | setting | error | wall s | cores | updates | value | reference | ΔD / Δθ̄ (°) | θ̄ (°) | note |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         if lad.quick { "`--quick`: smaller ladders" } else { "full ladders" },
         lad.capsule_strain,
         capsule_theory(CAPSULE_CA),
@@ -674,7 +685,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {:.2e} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {:.2e} | {} | {} | {} | {} | {} |",
             r.case,
             r.setting,
             if r.error.is_finite() {
@@ -683,6 +694,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
                 "–".into()
             },
             f(r.wall_seconds, if r.wall_seconds < 10.0 { 3 } else { 1 }),
+            r.cores,
             r.updates,
             f(r.value, 5),
             f(r.reference, 5),
