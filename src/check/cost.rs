@@ -216,6 +216,10 @@ fn duration(t: f64) -> String {
 /// A small piece of a plan's scene whose `World::step` is timed: a fluid box of at most 64³
 /// nodes with up to 8 of its cells, or for a suspension a column of cells at the box's cell
 /// density in a box one cell pitch wide (periodic in x and y, so each cell has neighbours).
+/// Neighbours in the column sit no farther apart than a cell's thickness plus half the contact
+/// range, face to face, so that their vertices are in contact as in a packed suspension (a
+/// packed 35 % suspension lists about 5 contact partners per vertex; a column at its density
+/// alone would list none).
 struct CutWorld {
     world: World,
     /// All vertices of the plan over those of the cut-down world.
@@ -248,7 +252,8 @@ impl CutWorld {
         let (centres, size) = if g.cells() > 1 {
             let pitch = (2.0 * g.bound + plan.contact_range).ceil();
             let vbox = (b[0] * b[1] * b[2]) as f64;
-            let dz = vbox / g.cells() as f64 / (pitch * pitch);
+            let dz = (vbox / g.cells() as f64 / (pitch * pitch))
+                .min(2.0 * g.half_thickness + 0.5 * plan.contact_range);
             let fit = ((lz - 2.0 * g.half_thickness) / dz).floor().max(1.0) as usize;
             let k = g.cells().min(8).min(fit).max(1);
             let centres: Vec<[f64; 3]> = (0..k)
@@ -279,13 +284,13 @@ impl CutWorld {
         let mut cells = Cells::unplaced(c, size, k, wall_cells, plan.contact_range);
         let model_ms = t_model.elapsed().as_secs_f64() * 1e3;
         cells.x.clear();
+        // Unwrapped, as the scene keeps every cell whole: a vertex wrapped alone across the
+        // periodic boundary would stretch its edges across the box and blow the cell up.
         for p in &centres {
             for q in &mesh.positions {
-                cells.x.push([
-                    (p[0] + q[0]).rem_euclid(size[0] as f64),
-                    (p[1] + q[1]).rem_euclid(size[1] as f64),
-                    (p[2] + q[2]).clamp(0.5, lz - 0.5),
-                ]);
+                cells
+                    .x
+                    .push([p[0] + q[0], p[1] + q[1], (p[2] + q[2]).clamp(0.5, lz - 0.5)]);
             }
         }
         let first_wall = (k - wall_cells) * nv;
@@ -296,5 +301,43 @@ impl CutWorld {
             model_ms,
             geometry: Some(g),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The timed world must be a calm suspension, not a blow-up: vertex speeds stay of the
+    /// order of the wall speed (the health check stops a run at 0.4; a cell torn apart by a
+    /// wrapped vertex reached hundreds within six steps), and the contact pair list is rebuilt
+    /// rarely, as in a real run (a rebuild every step would time the list, not the forces).
+    #[test]
+    fn the_calibration_world_stays_calm_and_in_contact() {
+        for name in ["medium-ht35-s", "medium-ht65-s"] {
+            let plan = Plan::load(name, &[]).unwrap();
+            let mut w = CutWorld::of(&plan, plan.box_size.unwrap()).unwrap().world;
+            for _ in 0..20 {
+                w.step();
+            }
+            let c = w.cells.as_ref().unwrap();
+            let umax =
+                c.u.iter()
+                    .map(|u| u.iter().map(|v| v * v).sum::<f64>().sqrt());
+            let umax = umax.fold(0.0, f64::max);
+            let bound = 5.0 * plan.wall_speed();
+            assert!(umax < bound, "{name}: vertex speed {umax} (bound {bound})");
+            let pairs = c.pairs.as_ref().unwrap();
+            assert!(
+                pairs.rebuilds <= 3,
+                "{name}: {} rebuilds in 20 steps",
+                pairs.rebuilds
+            );
+            let per_vertex = pairs.len() as f64 / c.x.len() as f64;
+            assert!(
+                per_vertex > 2.0,
+                "{name}: {per_vertex} contact partners per vertex"
+            );
+        }
     }
 }

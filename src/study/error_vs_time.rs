@@ -712,7 +712,7 @@ fn write_outputs(out: &Path, lad: &Ladders, rows: &[Row]) -> Result<(), AppError
                 if cost == best {
                     " — the costliest is the most accurate."
                 } else {
-                    " — not the same (see the README for why)."
+                    " — not the same (docs/validation.md says why)."
                 }
             );
         }
