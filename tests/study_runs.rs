@@ -59,6 +59,21 @@ fn killed_run_resumes_to_the_uninterrupted_result() {
     let straight = run_or_resume(&folder, &small(&a, 1000), None).unwrap();
     assert_eq!(straight.source, Source::Ran);
     assert!(straight.health_stop.is_none());
+    // A study run keeps its newest two periodic snapshots (750 and 500) and the one at its end.
+    let mut snaps: Vec<String> = fs::read_dir(&a)
+        .unwrap()
+        .map(|f| f.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("snapshot-"))
+        .collect();
+    snaps.sort();
+    assert_eq!(
+        snaps,
+        [
+            "snapshot-000000500.h5",
+            "snapshot-000000750.h5",
+            "snapshot-000001000.h5"
+        ]
+    );
     run_or_resume(&folder, &small(&b, 1000), None).unwrap();
     // What a kill after step 500 leaves behind: the snapshots up to 500 and no results.
     for f in fs::read_dir(&b).unwrap() {

@@ -128,6 +128,9 @@ pub struct RunPlan {
     pub sample_every: u64,
     /// Steps between snapshots (0 = only at the end). Default 0.
     pub snapshot_every: u64,
+    /// Periodic snapshots kept, the newest ones (0 = all). Default 0.
+    #[serde(default)]
+    pub snapshot_keep: u64,
 }
 
 /// One `[[schedule]]` entry.

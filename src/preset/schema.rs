@@ -129,6 +129,7 @@ pub const KEYS: &[KeySpec] = &[
     k("run", "warmup_strain", Kind::Float),
     k("run", "sample_every", Kind::UInt),
     k("run", "snapshot_every", Kind::UInt),
+    k("run", "snapshot_keep", Kind::UInt),
     k("schedule", "at_strain", Kind::Float),
     k("schedule", "set", Kind::Settings),
     k("sweep", "param", Kind::Choice(&["shear_rate", "kappa_s"])),

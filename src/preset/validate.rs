@@ -349,6 +349,7 @@ impl Validator {
             warmup_strain: 0.0,
             sample_every: 100,
             snapshot_every: 0,
+            snapshot_keep: 0,
         };
         if let Some(n) = get("run", "steps").and_then(|v| v.as_integer()) {
             run.length = RunLength::Steps(n.max(0) as u64);
@@ -373,6 +374,9 @@ impl Validator {
         }
         if let Some(n) = get("run", "snapshot_every").and_then(|v| v.as_integer()) {
             run.snapshot_every = n.max(0) as u64;
+        }
+        if let Some(n) = get("run", "snapshot_keep").and_then(|v| v.as_integer()) {
+            run.snapshot_keep = n.max(0) as u64;
         }
 
         // [[schedule]]

@@ -315,6 +315,8 @@ pub fn run_loop_with(
     let mut next_keep = world.step + KEEP_EVERY;
     let mut warned: Vec<&'static str> = Vec::new();
     let mut autosave = Autosave::default();
+    // The periodic snapshots this run wrote, oldest first (`run.snapshot_keep` prunes them).
+    let mut periodic: std::collections::VecDeque<std::path::PathBuf> = Default::default();
     let mut sweeper = if world.step == 0 {
         Sweeper::of_plan(&mut world, &mut observer, &events)
     } else {
@@ -433,7 +435,16 @@ pub fn run_loop_with(
         if every > 0 && world.step > start_step && world.step.is_multiple_of(every) {
             match crate::io::snapshot::write(&opts.out_dir, &world, &observer) {
                 Ok(p) => {
+                    periodic.push_back(p.clone());
                     let _ = events.send(Event::Snapshot(p));
+                    // Only the periodic snapshots of this run are removed, and only once a
+                    // newer one is complete: a snapshot the user took is never touched.
+                    let keep = world.plan.run.snapshot_keep as usize;
+                    while keep > 0 && periodic.len() > keep {
+                        if let Some(old) = periodic.pop_front() {
+                            let _ = std::fs::remove_file(old);
+                        }
+                    }
                 }
                 Err(e) => {
                     let _ = events.send(Event::Error(e.to_string()));

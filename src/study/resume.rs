@@ -11,6 +11,9 @@ use super::folder::StudyFolder;
 use crate::headless::{self, AppError, RunRequest};
 use crate::preset::{parse_value, Override};
 
+/// Periodic snapshots a study run keeps (sets `run.snapshot_keep`).
+pub const STUDY_SNAPSHOTS_KEPT: u64 = 2;
+
 /// Stepping a killed run may lose, in seconds (sets `run.snapshot_every`).
 pub const SNAPSHOT_SECONDS: f64 = 600.0;
 
@@ -201,6 +204,14 @@ pub fn run_or_resume(
         }
         None => {
             let mut run = req.clone();
+            // A study resumes from the newest snapshot: two are enough (the older one covers a
+            // newest cut short), and a long study would otherwise fill its disk.
+            if !run.overrides.iter().any(|o| o.key == "run.snapshot_keep") {
+                run.overrides.push(Override {
+                    key: "run.snapshot_keep".into(),
+                    value: parse_value(&STUDY_SNAPSHOTS_KEPT.to_string()),
+                });
+            }
             if !run.overrides.iter().any(|o| o.key == "run.snapshot_every") {
                 let ms = match ms_per_step {
                     Some(ms) => Some(ms),
