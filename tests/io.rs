@@ -1,5 +1,6 @@
 //! Files and results through the binary: snapshots that resume bit for bit, clear errors for
-//! bad snapshots, atomic writes, and our HDF5/XDMF files as independent readers see them.
+//! bad snapshots, atomic writes, and our HDF5/XDMF files as independent readers see them
+//! (the mesh series itself: tests/xdmf.rs).
 //!
 //! Every run here is a small single-cell or Couette box (a fraction of a second each).
 
@@ -232,7 +233,7 @@ fn bad_snapshots_exit_2() {
         (cut_header, ""),
         (d.join("missing.h5"), "no such file"),
         (d.join("run.h5"), "not a snapshot"),
-        (d.join("cells.h5"), "not a rheoscope snapshot"),
+        (d.join("fluid.h5"), "not a rheoscope snapshot"),
         (d.clone(), "folder"),
     ];
     for (p, needle) in cases {
@@ -284,6 +285,8 @@ fn atomic_writes_leave_no_temporary_files() {
         "run.h5",
         "cells.xdmf",
         "cells.h5",
+        "fluid.xdmf",
+        "fluid.h5",
         "timeseries.png",
         "timeseries.svg",
         "profiles.png",
@@ -362,7 +365,7 @@ fn python_h5py(script: &str, args: &[&Path]) {
     );
 }
 
-/// run.h5, a snapshot and cells.h5 read back with h5py: dataset names, shapes, string
+/// run.h5, a snapshot, cells.h5 and fluid.h5 read back with h5py: dataset names, shapes, string
 /// attributes as `str` (variable-length strings) and a few values against summary.json and
 /// the physics (mass ≈ 1 per node, Couette profile, time-series length).
 #[test]
@@ -419,10 +422,12 @@ with h5py.File(d + "/snapshot-000000120.h5", "r") as f:
     assert "order_q" in cols
     assert o["values"].shape == (int(o.attrs["n_samples"]), len(cols))
     json.loads(o.attrs["state_json"])
+with h5py.File(d + "/fluid.h5", "r") as f:
+    assert f["velocity"].shape == (16, 12, 16, 3)
+    assert f["density"].shape == (16, 12, 16)
 with h5py.File(d + "/cells.h5", "r") as f:
-    assert f["lattice/velocity"].shape == (16, 12, 16, 3)
-    assert f["lattice/density"].shape == (16, 12, 16)
-    assert f["cells/triangles"].shape[1] == 3 and f["cells/positions"].shape[1] == 3
+    assert f["triangles"].shape[1] == 3 and f["position"].shape[1] == 3
+    assert int(f.attrs["step"]) == 120 and f["cell"].shape == (f["position"].shape[0],)
 print("ok")
 "#;
     python_h5py(script, &[&d]);
@@ -498,8 +503,9 @@ fn xml_data_items(xml: &str) -> Vec<(String, String)> {
     items
 }
 
-/// cells.xdmf is well-formed XML whose HDF data items name datasets that exist in cells.h5
-/// with the declared dimensions (for a cell scene and a fluid-only one).
+/// cells.xdmf (a one-frame series without a mesh cadence) and fluid.xdmf are well-formed XML
+/// whose HDF data items name datasets that exist in their HDF5 files with the declared
+/// dimensions (for a cell scene and a fluid-only one, which has no cells.xdmf).
 #[test]
 fn xdmf_is_well_formed_and_names_existing_datasets() {
     let d = scratch("xdmf");
@@ -520,14 +526,19 @@ fn xdmf_is_well_formed_and_names_existing_datasets() {
         "--out",
         path(&fluid),
     ]);
-    for (dir, expect_items) in [(&cell, 9), (&fluid, 4)] {
-        let xml = fs::read_to_string(dir.join("cells.xdmf")).unwrap();
+    // (folder, index, its data file, data items, of which inline XML)
+    for (dir, index, data, expect_items, inline) in [
+        (&cell, "cells.xdmf", "cells.h5", 6, 0),
+        (&cell, "fluid.xdmf", "fluid.h5", 4, 2),
+        (&fluid, "fluid.xdmf", "fluid.h5", 4, 2),
+    ] {
+        let xml = fs::read_to_string(dir.join(index)).unwrap();
         let items = xml_data_items(&xml);
         assert_eq!(items.len(), expect_items, "{xml}");
-        let h5 = Reader::open(&dir.join("cells.h5")).unwrap();
+        let h5 = Reader::open(&dir.join(data)).unwrap();
         let mut hdf = 0;
         for (dims, text) in items {
-            let Some(ds) = text.strip_prefix("cells.h5:") else {
+            let Some(ds) = text.strip_prefix(&format!("{data}:")) else {
                 continue;
             };
             hdf += 1;
@@ -542,12 +553,17 @@ fn xdmf_is_well_formed_and_names_existing_datasets() {
             };
             assert_eq!(shape, want, "{ds}");
         }
-        // The lattice origin and spacing are inline XML items.
-        assert_eq!(hdf, expect_items - 2);
+        assert_eq!(hdf, expect_items - inline, "{xml}");
     }
-    let xml = fs::read_to_string(fluid.join("cells.xdmf")).unwrap();
+    let xml = fs::read_to_string(cell.join("cells.xdmf")).unwrap();
+    assert!(xml.contains(r#"CollectionType="Temporal""#), "{xml}");
+    assert_eq!(xml.matches("<Time ").count(), 1, "one frame: {xml}");
+    let xml = fs::read_to_string(fluid.join("fluid.xdmf")).unwrap();
     assert!(xml.contains(r#"Dimensions="6 5 4""#), "{xml}");
-    assert!(!xml.contains(r#"Name="cells""#));
+    assert!(
+        !fluid.join("cells.xdmf").exists(),
+        "a fluid-only scene has no meshes"
+    );
     let _ = fs::remove_dir_all(&d);
 }
 

@@ -7,9 +7,11 @@
 //!
 //! Layer: above `scene` (it reads plans and, for the cost, times `World::step`), below the
 //! runner and the front ends. Parts: `limits` (stability verdicts), `fit` (fitting the cells
-//! into the box), `cost` (the calibrated cost estimate), `report` (the printed report).
+//! into the box), `cost` (the calibrated cost estimate), `disk` (the mesh series' disk),
+//! `report` (the printed report).
 
 mod cost;
+mod disk;
 mod fit;
 mod limits;
 pub mod memory;
@@ -21,6 +23,7 @@ use crate::units;
 
 pub use crate::stability_map::{Limit, Measured, STABILITY_TOML};
 pub use cost::Estimate;
+pub use disk::SeriesCost;
 pub use fit::CellGeometry;
 pub use memory::Budget;
 pub use report::sig;
@@ -60,6 +63,8 @@ pub struct Check {
     pub memory_bytes: f64,
     /// The parts of `memory_bytes`: (what, bytes).
     pub memory: Vec<(&'static str, f64)>,
+    /// The disk of the cell-mesh series (None without cells).
+    pub mesh_series: Option<SeriesCost>,
 }
 
 /// Largest wall speed for a stable run: Ma = √3 U ≈ 0.52. Beyond it BGK and TRT
@@ -96,6 +101,7 @@ impl Check {
         let mut unmapped = Vec::new();
         let mut row = |k: &str, v: String| derived.push((k.to_string(), v));
         let mut memory = Vec::new();
+        let mut mesh_series = None;
         // Several cells: the suspension limits of the map apply where tighter.
         let mut suspension = false;
         if let Some(b) = plan.box_size {
@@ -197,6 +203,10 @@ impl Check {
                     memory.push(("cell list", 4.0 * bins + 72.0 * nvt));
                 }
                 fits = fit::fit_verdicts(plan, c, &g);
+                mesh_series = SeriesCost::of(plan, b);
+                if let Some(s) = &mesh_series {
+                    row("mesh series (disk)", s.line(plan));
+                }
             }
             // The copy of the state a health-check stop writes (runner's last good state, renewed
             // every 1000 steps): populations in f64 canonical order, the force field, and per
@@ -247,6 +257,7 @@ impl Check {
             unmapped,
             memory_bytes,
             memory,
+            mesh_series,
         }
     }
 

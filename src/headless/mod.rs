@@ -300,6 +300,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         frame_every: None,
         open_ended: false,
         autosave: None,
+        series_from: req.resume.as_deref().map(snapshot_folder),
     };
     let (commands, crx) = std::sync::mpsc::channel();
     let (etx, events) = std::sync::mpsc::channel();
@@ -434,6 +435,14 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         });
     }
     Ok((outcome, dir))
+}
+
+/// The folder a snapshot lies in (its run folder, whose mesh series a resumed run continues).
+pub fn snapshot_folder(snapshot: &Path) -> PathBuf {
+    match snapshot.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
 }
 
 /// The command that continues an interrupted run from its snapshot, also written to the run

@@ -1,5 +1,6 @@
 //! Export of a run's results: `summary.json`, `timeseries.csv`, `run.h5`, plots
-//! (`timeseries.png/.svg`, `profiles.png/.svg`) and `cells.xdmf` + `cells.h5`.
+//! (`timeseries.png/.svg`, `profiles.png/.svg`), `fluid.xdmf` + `fluid.h5`, and without a mesh
+//! cadence `cells.xdmf` + `cells.h5` (a one-frame series; with one the runner keeps the series).
 //!
 //! `run.h5` layout (format version 1):
 //!

@@ -1,7 +1,7 @@
-//! Run folders and result files: `summary.json`, `timeseries.csv`, `run.h5`, plots,
-//! `cells.xdmf` and snapshots, all written atomically
-//! (temporary file in the same folder, then rename), so an interrupted write never leaves a
-//! half file in place of a good one.
+//! Run folders and result files: `summary.json`, `timeseries.csv`, `run.h5`, plots, the
+//! ParaView files (`cells.xdmf` and its frames, `fluid.xdmf`) and snapshots, all written
+//! atomically (temporary file in the same folder, then rename), so an interrupted write never
+//! leaves a half file in place of a good one.
 
 pub mod export;
 pub mod hdf5;
@@ -32,7 +32,8 @@ pub struct IoError {
     pub hint: String,
 }
 
-fn io_err(path: &Path, e: std::io::Error) -> IoError {
+/// An [`IoError`] for `path` with a hint on what to do.
+pub(crate) fn io_err(path: &Path, e: std::io::Error) -> IoError {
     let what = match e.raw_os_error() {
         Some(28) | Some(122) => {
             "the disk is full (or the quota reached): free space or give another --out"

@@ -5,9 +5,11 @@
 //!
 //! Layer: above the physics (it names their parameter types) and `units`, below `scene`.
 //! Parts: `source` (texts, overrides, issues), `plan` (the typed plan), `validate` (the
-//! validator), `schema` (the keys and their kinds), `sweep` (the `[sweep]` table).
+//! validator), `schema` (the keys and their kinds), `run` (the `[run]` table), `sweep` (the
+//! `[sweep]` table).
 
 mod plan;
+mod run;
 pub mod schema;
 mod source;
 mod sweep;

@@ -128,6 +128,57 @@ pub struct RunPlan {
     pub sample_every: u64,
     /// Steps between snapshots (0 = only at the end). Default 0.
     pub snapshot_every: u64,
+    /// How often the cell meshes go to the ParaView series (None: the final state only).
+    #[serde(default)]
+    pub mesh_every: Option<MeshEvery>,
+}
+
+/// The cadence of the cell-mesh series (`run.mesh_every` or `run.mesh_every_strain`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshEvery {
+    /// A frame every this many steps, from step 0.
+    Steps(u64),
+    /// A frame at the first step boundary at or past each multiple of this strain.
+    Strain(f64),
+}
+
+impl MeshEvery {
+    /// The preset key and value, for messages (`run.mesh_every = 100`).
+    pub fn describe(&self) -> String {
+        match self {
+            MeshEvery::Steps(n) => format!("run.mesh_every = {n}"),
+            MeshEvery::Strain(s) => format!("run.mesh_every_strain = {s}"),
+        }
+    }
+
+    /// Whether a frame is due at the step boundary of `step` and `strain`, reached with the
+    /// shear rate `shear_rate`. A pure function of that state, so a resumed run places its
+    /// frames where the uninterrupted run does; `after` is the strain index of the last frame
+    /// written, which keeps a changed shear rate from repeating one.
+    pub fn due(&self, step: u64, strain: f64, shear_rate: f64, after: Option<i64>) -> bool {
+        match *self {
+            MeshEvery::Steps(n) => n > 0 && step.is_multiple_of(n),
+            MeshEvery::Strain(d) => {
+                let k = Self::index(strain, d);
+                let crossed = step == 0 || k > Self::index(strain - shear_rate, d);
+                crossed && after.is_none_or(|a| k > a)
+            }
+        }
+    }
+
+    /// The strain index ⌊strain / every⌋ of a frame (strain cadence).
+    pub fn index(strain: f64, every: f64) -> i64 {
+        (strain / every).floor() as i64
+    }
+
+    /// Frames a run of `steps` steps at `shear_rate` writes, the one at step 0 included.
+    pub fn frames(&self, steps: u64, shear_rate: f64) -> u64 {
+        match *self {
+            MeshEvery::Steps(n) => steps / n.max(1) + 1,
+            MeshEvery::Strain(d) => ((steps as f64 * shear_rate / d).floor().max(0.0)) as u64 + 1,
+        }
+    }
 }
 
 /// One `[[schedule]]` entry.

@@ -129,6 +129,8 @@ pub const KEYS: &[KeySpec] = &[
     k("run", "warmup_strain", Kind::Float),
     k("run", "sample_every", Kind::UInt),
     k("run", "snapshot_every", Kind::UInt),
+    k("run", "mesh_every", Kind::UInt),
+    k("run", "mesh_every_strain", Kind::Float),
     k("schedule", "at_strain", Kind::Float),
     k("schedule", "set", Kind::Settings),
     k("sweep", "param", Kind::Choice(&["shear_rate", "kappa_s"])),
@@ -142,6 +144,7 @@ pub const EXACTLY_ONE_OF: &[(&str, &[&str])] = &[
     ("flow", &["shear_rate", "wall_speed", "ca"]),
     ("cells", &["count", "hematocrit"]),
     ("run", &["steps", "strain"]),
+    ("run", &["mesh_every", "mesh_every_strain"]),
 ];
 
 /// The tables, in the order they are documented.

@@ -343,37 +343,7 @@ impl Validator {
             None
         };
 
-        // [run]
-        let mut run = RunPlan {
-            length: RunLength::Steps(1000),
-            warmup_strain: 0.0,
-            sample_every: 100,
-            snapshot_every: 0,
-        };
-        if let Some(n) = get("run", "steps").and_then(|v| v.as_integer()) {
-            run.length = RunLength::Steps(n.max(0) as u64);
-        }
-        if let Some(s) = get("run", "strain").and_then(num) {
-            if !(s >= 0.0) {
-                self.push("run.strain", format!("must be ≥ 0, found {s}"));
-            }
-            run.length = RunLength::Strain(s);
-        }
-        if let Some(w) = get("run", "warmup_strain").and_then(num) {
-            if !(w >= 0.0) {
-                self.push("run.warmup_strain", format!("must be ≥ 0, found {w}"));
-            }
-            run.warmup_strain = w;
-        }
-        if let Some(n) = get("run", "sample_every").and_then(|v| v.as_integer()) {
-            if n < 1 {
-                self.push("run.sample_every", "must be ≥ 1 step".into());
-            }
-            run.sample_every = n.max(1) as u64;
-        }
-        if let Some(n) = get("run", "snapshot_every").and_then(|v| v.as_integer()) {
-            run.snapshot_every = n.max(0) as u64;
-        }
+        let run = self.run(table, cells.is_some());
 
         // [[schedule]]
         let mut schedule = Vec::new();

@@ -16,10 +16,12 @@ use serde_json::{json, Map, Value};
 mod autosave;
 mod frame;
 mod good;
+mod movie;
 pub mod sweep;
 use autosave::Autosave;
 pub use frame::{frame, Frame, ParamsView};
 use good::{GoodState, KEEP_EVERY};
+use movie::Movie;
 pub use sweep::SweepStatus;
 use sweep::Sweeper;
 
@@ -41,7 +43,8 @@ pub enum Command {
     Set(Vec<Override>),
     /// Write `snapshot-<step>.h5` into the run folder (atomically).
     Snapshot,
-    /// Write the results so far (run.h5, timeseries.csv, summary.json, plots, cells.xdmf).
+    /// Write the results so far (run.h5, timeseries.csv, summary.json, plots, the ParaView
+    /// files; the mesh series' index is rewritten).
     Export,
     /// Show cell `n` (modulo the number of cells) in the frames.
     SelectCell(usize),
@@ -221,6 +224,9 @@ pub struct RunOptions {
     /// Write a snapshot about this often in wall time, removing the previous one written so
     /// once the new one is complete (None: no autosave).
     pub autosave: Option<Duration>,
+    /// The folder of the snapshot a resumed run starts from: its mesh series is continued
+    /// (None: the run folder's own, from the world's step on).
+    pub series_from: Option<PathBuf>,
 }
 
 /// A running solver.
@@ -313,6 +319,7 @@ pub fn run_loop_with(
     let mut next_keep = world.step + KEEP_EVERY;
     let mut warned: Vec<&'static str> = Vec::new();
     let mut autosave = Autosave::default();
+    let mut movie = Movie::continuing(opts.series_from.clone());
     let mut sweeper = if world.step == 0 {
         Sweeper::of_plan(&mut world, &mut observer, &events)
     } else {
@@ -378,7 +385,13 @@ pub fn run_loop_with(
                         ),
                     };
                     match crate::io::export::export(&opts.out_dir, &results) {
-                        Ok(files) => {
+                        Ok(mut files) => {
+                            match movie.write_index(&world) {
+                                Ok(index) => files.extend(index),
+                                Err(e) => {
+                                    let _ = events.send(Event::Error(e));
+                                }
+                            }
                             let _ = events.send(Event::Exported(files));
                         }
                         Err(e) => {
@@ -391,6 +404,7 @@ pub fn run_loop_with(
                     last_frame = Instant::now() - Duration::from_secs(1);
                 }
                 Some(Command::Replace(Fresh(w))) => {
+                    // The mesh series drops its frames from the new world's step on.
                     world = *w;
                     observer = Observer::for_world(&world);
                     sweeper = Sweeper::default();
@@ -418,6 +432,8 @@ pub fn run_loop_with(
                 break;
             }
         }
+        // The mesh frame of this step, also when the run ends here.
+        movie.at_boundary(&opts.out_dir, &world, &events);
         if opts.cancel.load(Ordering::SeqCst) {
             break StopReason::Interrupted;
         }

@@ -105,6 +105,7 @@ pub fn run_workbench(req: &RunRequest, autosave_minutes: Option<f64>) -> Result<
         )));
     };
     let mut session = Session::new(&plan, req.out.as_deref(), autosave)?;
+    session.series_from = req.resume.as_deref().map(headless::snapshot_folder);
     let mut app = App::new(
         &plan.name,
         &session.dir,

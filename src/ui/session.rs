@@ -50,6 +50,8 @@ pub struct Session {
     /// The results of the ended run are on disk.
     written: bool,
     autosave: Option<Duration>,
+    /// The folder of the snapshot the first run resumes: its mesh series is continued.
+    pub series_from: Option<PathBuf>,
     build: Option<(Job<Result<World, String>>, Start)>,
     write: Option<Job<Written>>,
     /// A checked preset to start once the current run has ended and its results are written.
@@ -86,6 +88,7 @@ impl Session {
             lock: Some(lock),
             written: false,
             autosave,
+            series_from: None,
             build: None,
             write: None,
             open: None,
@@ -106,6 +109,7 @@ impl Session {
             frame_every: Some(FRAME),
             open_ended: true,
             autosave: self.autosave,
+            series_from: self.series_from.take(),
         };
         self.handle = Some(match observer {
             Some(o) => runner::spawn_with(world, o, opts),
