@@ -117,7 +117,8 @@ fn python_meshio(script: &str, args: &[&Path]) -> Option<String> {
 
 /// meshio's `TimeSeriesReader` reads the series of a 120-step run with `run.mesh_every = 40`:
 /// four frames at steps 0, 40, 80, 120, the 180 triangles of the cell, and frame 2's
-/// `position` equal, bit for bit, to the positions of the snapshot written at step 80.
+/// `position` equal, bit for bit, to the positions of the snapshot written at step 80; and
+/// without a cadence, the one-frame series of the final state.
 #[test]
 fn meshio_reads_the_series_and_frame_k_is_the_snapshot_of_its_step() {
     let d = scratch("meshio");
@@ -191,6 +192,24 @@ print(json.dumps({"frames": r.num_steps, "triangles": int(cells[0].data.shape[0]
             "meshio's frame 2 against snapshot-000000080.h5"
         );
     }
+    // Without a cadence the export's cells.xdmf is a one-frame series of the final state.
+    let one = d.join("one");
+    run_small(&["--steps", "30", "--out", path(&one)]);
+    let script = r#"
+import sys
+import numpy as np
+import meshio
+import h5py
+d = sys.argv[1]
+with meshio.xdmf.TimeSeriesReader(d + "/cells.xdmf") as r:
+    points, cells = r.read_points_cells()
+    assert r.num_steps == 1 and cells[0].data.shape == (180, 3), (r.num_steps, cells)
+    t, pd, _ = r.read_data(0)
+    assert t == 30, t
+with h5py.File(d + "/snapshot-000000030.h5", "r") as f:
+    assert (pd["position"] == f["cells/positions"][()]).all()
+"#;
+    python_meshio(script, &[&one]);
     let _ = fs::remove_dir_all(&d);
 }
 
