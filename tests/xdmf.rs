@@ -1,7 +1,7 @@
 //! The cell-mesh series for ParaView (`run.mesh_every`, `run.mesh_every_strain`): meshio reads
 //! it as one time series whose frame k is the state of its step, a resumed run's series equals
-//! the uninterrupted one, an export leaves the series so far complete, bad cadences are bad
-//! input, and `check` prices the series.
+//! the uninterrupted one, an export leaves the series so far complete and a killed run a
+//! readable one, bad cadences are bad input, and `check` prices the series.
 //!
 //! Every run here is the small single-cell box of tests/io.rs (a fraction of a second each).
 
@@ -387,6 +387,56 @@ fn an_export_leaves_the_series_so_far_complete() {
     assert_eq!(listed, on_disk());
     let want: Vec<u64> = (0..=outcome.world.step / 10).map(|k| 10 * k).collect();
     assert_eq!(listed, want, "a frame every 10 steps up to the last");
+    let _ = fs::remove_dir_all(&d);
+}
+
+/// A run killed (SIGKILL) while it writes frames leaves a series that reads: every frame the
+/// index lists is on disk and whole, and at most the one frame written last is not listed yet.
+#[test]
+fn a_killed_run_leaves_a_readable_series() {
+    let d = scratch("killed");
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("rheoscope"))
+        .args(["run", "single-cell", "--quiet", "--steps", "100000000"])
+        .args(SMALL)
+        .args(["--set", "run.mesh_every=20", "--out"])
+        .arg(&d)
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while frames(&d).len() < 5 && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let listed: Vec<u64> = frames(&d).iter().map(|f| f.step).collect();
+    assert!(listed.len() >= 5, "{listed:?}");
+    let whole: Vec<u64> = fs::read_dir(d.join(xdmf::MESH_DIR))
+        .unwrap()
+        .filter_map(|e| {
+            let n = e.unwrap().file_name().to_string_lossy().into_owned();
+            n.strip_prefix("frame-")?.strip_suffix(".h5")?.parse().ok()
+        })
+        .collect();
+    for s in &listed {
+        assert!(whole.contains(s), "frame {s} listed but missing");
+        assert_eq!(frame_data(&d, *s)[0].len(), 3 * 92, "frame {s}");
+    }
+    assert!(
+        whole.len() <= listed.len() + 1,
+        "{whole:?} against {listed:?}"
+    );
+    let script = r#"
+import sys
+import meshio
+with meshio.xdmf.TimeSeriesReader(sys.argv[1] + "/cells.xdmf") as r:
+    r.read_points_cells()
+    for k in range(r.num_steps):
+        r.read_data(k)
+print(r.num_steps)
+"#;
+    if let Some(out) = python_meshio(script, &[&d]) {
+        assert_eq!(out.trim(), listed.len().to_string());
+    }
     let _ = fs::remove_dir_all(&d);
 }
 

@@ -159,9 +159,15 @@ pub fn guard_with(check: &Check, plan: &Plan, force: bool, quiet: bool) -> Resul
     Ok(())
 }
 
-/// Writes the results of a run into its folder and returns the files written.
+/// Writes the results of a run into its folder and returns the files written (with the index
+/// of the mesh series the run kept).
 pub fn write_results(dir: &Path, outcome: &Outcome) -> Result<Vec<PathBuf>, AppError> {
-    Ok(io::export::export(dir, &outcome.results())?)
+    let mut files = io::export::export(dir, &outcome.results())?;
+    let index = dir.join(io::xdmf::INDEX);
+    if outcome.world.plan.run.mesh_every.is_some() && index.is_file() {
+        files.push(index);
+    }
+    Ok(files)
 }
 
 /// The world and observer of `--resume FILE`, with `--set`, `--steps` and `--strain` applied.
