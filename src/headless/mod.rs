@@ -159,9 +159,15 @@ pub fn guard_with(check: &Check, plan: &Plan, force: bool, quiet: bool) -> Resul
     Ok(())
 }
 
-/// Writes the results of a run into its folder and returns the files written.
+/// Writes the results of a run into its folder and returns the files written (with the index
+/// of the mesh series the run kept).
 pub fn write_results(dir: &Path, outcome: &Outcome) -> Result<Vec<PathBuf>, AppError> {
-    Ok(io::export::export(dir, &outcome.results())?)
+    let mut files = io::export::export(dir, &outcome.results())?;
+    let index = dir.join(io::xdmf::INDEX);
+    if outcome.world.plan.run.mesh_every.is_some() && index.is_file() {
+        files.push(index);
+    }
+    Ok(files)
 }
 
 /// The world and observer of `--resume FILE`, with `--set`, `--steps` and `--strain` applied.
@@ -300,6 +306,7 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         frame_every: None,
         open_ended: false,
         autosave: None,
+        series_from: req.resume.as_deref().map(snapshot_folder),
     };
     let (commands, crx) = std::sync::mpsc::channel();
     let (etx, events) = std::sync::mpsc::channel();
@@ -434,6 +441,14 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
         });
     }
     Ok((outcome, dir))
+}
+
+/// The folder a snapshot lies in (its run folder, whose mesh series a resumed run continues).
+pub fn snapshot_folder(snapshot: &Path) -> PathBuf {
+    match snapshot.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
 }
 
 /// The command that continues an interrupted run from its snapshot, also written to the run

@@ -16,10 +16,12 @@ use serde_json::{json, Map, Value};
 mod autosave;
 mod frame;
 mod good;
+mod movie;
 pub mod sweep;
-use autosave::Autosave;
+use autosave::{Autosave, Periodic};
 pub use frame::{frame, Frame, ParamsView};
 use good::{GoodState, KEEP_EVERY};
+use movie::Movie;
 pub use sweep::SweepStatus;
 use sweep::Sweeper;
 
@@ -41,7 +43,8 @@ pub enum Command {
     Set(Vec<Override>),
     /// Write `snapshot-<step>.h5` into the run folder (atomically).
     Snapshot,
-    /// Write the results so far (run.h5, timeseries.csv, summary.json, plots, cells.xdmf).
+    /// Write the results so far (run.h5, timeseries.csv, summary.json, plots, the ParaView
+    /// files; the mesh series' index is rewritten).
     Export,
     /// Show cell `n` (modulo the number of cells) in the frames.
     SelectCell(usize),
@@ -223,6 +226,9 @@ pub struct RunOptions {
     /// Write a snapshot about this often in wall time, removing the previous one written so
     /// once the new one is complete (None: no autosave).
     pub autosave: Option<Duration>,
+    /// The folder of the snapshot a resumed run starts from: its mesh series is continued
+    /// (None: the run folder's own, from the world's step on).
+    pub series_from: Option<PathBuf>,
 }
 
 /// A running solver.
@@ -315,8 +321,8 @@ pub fn run_loop_with(
     let mut next_keep = world.step + KEEP_EVERY;
     let mut warned: Vec<&'static str> = Vec::new();
     let mut autosave = Autosave::default();
-    // The periodic snapshots this run wrote, oldest first (`run.snapshot_keep` prunes them).
-    let mut periodic: std::collections::VecDeque<std::path::PathBuf> = Default::default();
+    let mut periodic = Periodic::default();
+    let mut movie = Movie::continuing(opts.series_from.clone());
     let mut sweeper = if world.step == 0 {
         Sweeper::of_plan(&mut world, &mut observer, &events)
     } else {
@@ -381,7 +387,13 @@ pub fn run_loop_with(
                         ),
                     };
                     match crate::io::export::export(&opts.out_dir, &results) {
-                        Ok(files) => {
+                        Ok(mut files) => {
+                            match movie.write_index(&world) {
+                                Ok(index) => files.extend(index),
+                                Err(e) => {
+                                    let _ = events.send(Event::Error(e));
+                                }
+                            }
                             let _ = events.send(Event::Exported(files));
                         }
                         Err(e) => {
@@ -394,6 +406,7 @@ pub fn run_loop_with(
                     last_frame = Instant::now() - Duration::from_secs(1);
                 }
                 Some(Command::Replace(Fresh(w))) => {
+                    // The mesh series drops its frames from the new world's step on.
                     world = *w;
                     observer = Observer::for_world(&world);
                     sweeper = Sweeper::default();
@@ -421,6 +434,8 @@ pub fn run_loop_with(
                 break;
             }
         }
+        // The mesh frame of this step, also when the run ends here.
+        movie.at_boundary(&opts.out_dir, &world, &events);
         if opts.cancel.load(Ordering::SeqCst) {
             break StopReason::Interrupted;
         }
@@ -431,25 +446,8 @@ pub fn run_loop_with(
             autosave.maybe(every, &opts.out_dir, &world, &observer, &events);
         }
         // Periodic snapshots (`run.snapshot_every`); the one at the end is the caller's.
-        let every = world.plan.run.snapshot_every;
-        if every > 0 && world.step > start_step && world.step.is_multiple_of(every) {
-            match crate::io::snapshot::write(&opts.out_dir, &world, &observer) {
-                Ok(p) => {
-                    periodic.push_back(p.clone());
-                    let _ = events.send(Event::Snapshot(p));
-                    // Only the periodic snapshots of this run are removed, and only once a
-                    // newer one is complete: a snapshot the user took is never touched.
-                    let keep = world.plan.run.snapshot_keep as usize;
-                    while keep > 0 && periodic.len() > keep {
-                        if let Some(old) = periodic.pop_front() {
-                            let _ = std::fs::remove_file(old);
-                        }
-                    }
-                }
-                Err(e) => {
-                    let _ = events.send(Event::Error(e.to_string()));
-                }
-            }
+        if world.step > start_step {
+            periodic.maybe(&opts.out_dir, &world, &observer, &events);
         }
         while next_sched < schedule.len() && world.strain >= schedule[next_sched].at_strain {
             let changes: Vec<Override> = schedule[next_sched]
