@@ -50,12 +50,12 @@ fn path(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// summary.json without the wall-clock figures, which differ from run to run.
+/// summary.json without the wall-clock figures and the thread count (they vary run to run).
 fn summary_numbers(dir: &Path) -> serde_json::Map<String, serde_json::Value> {
     let text = fs::read_to_string(dir.join("summary.json")).unwrap();
     assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
     let mut m: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).unwrap();
-    for k in ["wall_seconds", "steps_per_second", "mlups"] {
+    for k in ["wall_seconds", "steps_per_second", "mlups", "threads"] {
         m.remove(k);
     }
     m

@@ -339,11 +339,11 @@ fn sigusr1_requeues_and_the_element_resumes_to_the_same_table() {
     assert_eq!(numbers(&folder), numbers(&local.join(name)));
 }
 
-/// A run folder's summary.json without the wall-clock figures.
+/// A run folder's summary.json without the wall-clock figures and the thread count.
 fn numbers(dir: &Path) -> serde_json::Map<String, serde_json::Value> {
     let text = fs::read_to_string(dir.join("summary.json")).unwrap();
     let mut m: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).unwrap();
-    for k in ["wall_seconds", "steps_per_second", "mlups"] {
+    for k in ["wall_seconds", "steps_per_second", "mlups", "threads"] {
         m.remove(k);
     }
     m

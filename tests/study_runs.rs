@@ -38,10 +38,10 @@ fn small(dir: &Path, steps: u64) -> RunRequest {
     }
 }
 
-/// summary.json without the wall-clock figures, which differ from run to run.
+/// summary.json without the wall-clock figures and the thread count (they vary run to run).
 fn numbers(v: &serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
     let mut m = v.as_object().unwrap().clone();
-    for k in ["wall_seconds", "steps_per_second", "mlups"] {
+    for k in ["wall_seconds", "steps_per_second", "mlups", "threads"] {
         m.remove(k);
     }
     m
