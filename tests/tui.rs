@@ -17,7 +17,7 @@ use ratatui::Terminal;
 use rheoscope::observe::sweep::SweepPoint;
 use rheoscope::observe::Sample;
 use rheoscope::preset::SweepParam;
-use rheoscope::runner::{Command, Event, Frame, ParamsView};
+use rheoscope::runner::{Command, Event, Frame, ParamsView, ProfileView, SliceView};
 use rheoscope::ui::app::{App, ColorMode, Effect, Param, Quit, RunState};
 use rheoscope::ui::keys::{action_of, Action, KEYMAP};
 use rheoscope::ui::view;
@@ -73,6 +73,7 @@ fn frame(step: u64, strain: f64, shear_rate: f64) -> Frame {
         outline: outline(0.35),
         params: params(shear_rate),
         sweep: None,
+        ..Default::default()
     }
 }
 
@@ -335,6 +336,10 @@ fn keys_map_to_actions() {
         (key(KeyCode::Char('-'), n), Some(Action::FewerPoints)),
         (key(KeyCode::Char('x'), n), Some(Action::StopSweep)),
         (key(KeyCode::Char('o'), n), Some(Action::OpenPicker)),
+        (key(KeyCode::Char('v'), n), Some(Action::ToggleSlice)),
+        (key(KeyCode::Char('['), n), Some(Action::SliceDown)),
+        (key(KeyCode::Char(']'), n), Some(Action::SliceUp)),
+        (key(KeyCode::Char('y'), n), Some(Action::SliceToCell)),
         (key(KeyCode::Char('z'), n), None),
         (key(KeyCode::Right, KeyModifiers::CONTROL), None),
     ];
@@ -511,7 +516,12 @@ impl Tmux {
     }
     /// A detached 80×24 session `t` running `sh -c script`.
     fn start(&self, script: &str) {
-        let size = ["-x", "80", "-y", "24"];
+        self.start_sized(script, 80, 24);
+    }
+    /// The same at w×h.
+    fn start_sized(&self, script: &str, w: u16, h: u16) {
+        let (w, h) = (w.to_string(), h.to_string());
+        let size = ["-x", w.as_str(), "-y", h.as_str()];
         let out = self.cmd(
             &[
                 &["new-session", "-d", "-s", "t"],
@@ -527,6 +537,10 @@ impl Tmux {
     }
     fn keys(&self, k: &str) {
         self.cmd(&["send-keys", "-t", "t", k]);
+    }
+    /// Types `s` as it is (no key names).
+    fn literal(&self, s: &str) {
+        self.cmd(&["send-keys", "-t", "t", "-l", s]);
     }
     fn wait_for(&self, what: &str, secs: u64, ok: impl Fn(&str) -> bool) -> String {
         let t0 = Instant::now();
@@ -1276,5 +1290,370 @@ fn tmux_picker_ends_the_run_and_opens_another_preset() {
         let f = dir.join("output").join(r).join("summary.json");
         assert!(f.is_file(), "no summary.json in {r}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// ------------------------------------------------------------------------------------------
+// The whole suspension in view.
+
+/// A closed ellipse of 24 segments centred at (cx, cz), with a whole copy one period back when
+/// it reaches past x = 30 (as the solver sends a section across the boundary).
+fn ellipse(cx: f64, cz: f64, a: f64, b: f64) -> Vec<[[f64; 2]; 2]> {
+    let n = 24;
+    let pt = |k: usize| {
+        let t = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+        [cx + a * t.cos(), cz + b * t.sin()]
+    };
+    let mut segs: Vec<[[f64; 2]; 2]> = (0..n).map(|k| [pt(k), pt(k + 1)]).collect();
+    if cx + a > 30.0 {
+        let back: Vec<[[f64; 2]; 2]> = segs
+            .iter()
+            .map(|s| [[s[0][0] - 30.0, s[0][1]], [s[1][0] - 30.0, s[1][1]]])
+            .collect();
+        segs.extend(back);
+    }
+    segs
+}
+
+/// A frame of a four-cell scene in a 30³ box cut at y = 15: cell 2 of 4 is shown, crosses
+/// x = 30 and shows wrapped; cell 4 is not in the plane.
+fn suspension_frame(shown: usize) -> Frame {
+    let mut f = frame(6000, 18.0, 1.5e-3);
+    f.n_cells = 4;
+    f.cell = shown;
+    f.centroid = [28.5, 43.2, 20.0];
+    f.params.hematocrit = Some(0.2);
+    f.slice = Some(std::sync::Arc::new(SliceView {
+        y: 15.0,
+        size: [30.0, 30.0, 30.0],
+        cells: vec![
+            ellipse(8.0, 8.0, 5.0, 2.5),
+            ellipse(28.0, 20.0, 5.0, 3.0),
+            ellipse(17.0, 14.0, 4.0, 4.0),
+            vec![],
+        ],
+    }));
+    let ht: Vec<f64> = (0..30)
+        .map(|k| 0.2 + 0.15 * (k as f64 * 0.4).sin())
+        .collect();
+    let ux: Vec<f64> = (0..30)
+        .map(|k| 0.03 * (2.0 * (k as f64 + 0.5) / 30.0 - 1.0) + 0.002 * (k as f64).sin())
+        .collect();
+    let mean = Some((vec![0.2; 30], ux.iter().map(|u| u * 0.9).collect()));
+    f.profiles = Some(std::sync::Arc::new(ProfileView {
+        ht,
+        ux,
+        wall_speed: 0.03,
+        mean,
+    }));
+    f
+}
+
+fn suspension_app(color: ColorMode, shown: usize) -> App {
+    let mut app = filled(color);
+    app.on_event(Event::Frame(Box::new(suspension_frame(shown))));
+    app
+}
+
+/// The braille dots (0–8) of the character at (x, y).
+fn dots(buf: &Buffer, x: u16, y: u16) -> u32 {
+    buf[(x, y)]
+        .symbol()
+        .chars()
+        .next()
+        .filter(|c| ('\u{2800}'..='\u{28ff}').contains(c))
+        .map_or(0, |c| (c as u32 - 0x2800).count_ones())
+}
+
+/// At 80×24 the slice comes with compact profiles, at 120×40 with labelled ones; the walls
+/// are drawn, the cell across x = 30 shows at both edges, and the shown cell is filled.
+#[test]
+fn suspension_slice_and_profiles_at_80x24_and_120x40() {
+    let app = suspension_app(ColorMode::Basic, 1);
+    let small = render(&app, 80, 24);
+    check("slice_80x24", &small);
+    let t = text(&small);
+    for want in [
+        "y 15.0 · cell 2/4",
+        "top wall",
+        "Ht",
+        "u_x",
+        "parameters",
+        "ω̄/γ̇",
+    ] {
+        assert!(t.contains(want), "80×24 lacks {want:?}:\n{t}");
+    }
+    let big = render(&app, 120, 40);
+    check("slice_120x40", &big);
+    let t = text(&big);
+    for want in [
+        "suspension · slice y 15.0 · cell 2/4 (filled)",
+        "bottom wall",
+        "Ht(z) 0.2",
+        "u_x(z) ±0.0300",
+        "−U  0  U",
+        "D_a",
+    ] {
+        assert!(t.contains(want), "120×40 lacks {want:?}:\n{t}");
+    }
+    // The slice's first column is the wall label's; its first row is under the label.
+    for buf in [&small, &big] {
+        let (x0, top) = find_cells(buf, "top wall ───→ +x")
+            .or_else(|| find_cells(buf, "wall → +x"))
+            .expect("the wall label");
+        // The top wall: a full row of dots.
+        let wall: u32 = (x0..x0 + 6).map(|x| dots(buf, x, top + 1)).sum();
+        assert!(wall >= 12, "no top wall under the label:\n{}", text(buf));
+        // The cell across x = 30 (z 17–23) shows in the slice's first column too.
+        let left: u32 = (top + 2..top + 9).map(|y| dots(buf, x0, y)).sum();
+        assert!(
+            left > 0,
+            "the cell across x = 30 is not wrapped:\n{}",
+            text(buf)
+        );
+    }
+    // The shown cell is filled: far more dots than the same scene with cell 4 (not in the
+    // plane) shown, in colour and without.
+    for color in [ColorMode::Basic, ColorMode::NoColor] {
+        let count = |b: &Buffer| -> u32 {
+            (0..b.area.height)
+                .flat_map(|y| (0..b.area.width).map(move |x| (x, y)))
+                .map(|(x, y)| dots(b, x, y))
+                .sum()
+        };
+        let shown = render(&suspension_app(color, 1), 120, 40);
+        let off = render(&suspension_app(color, 3), 120, 40);
+        assert!(
+            count(&shown) > count(&off) + 100,
+            "{} vs {}",
+            count(&shown),
+            count(&off)
+        );
+        assert!(text(&off).contains("cell 4/4 (not in this plane)"));
+    }
+    assert!(text(&render(&suspension_app(ColorMode::Basic, 3), 80, 24)).contains("cell 4/4 off"));
+    // NO_COLOR: no colour anywhere, the same text.
+    let mono = render(&suspension_app(ColorMode::NoColor, 1), 120, 40);
+    assert!(mono
+        .content()
+        .iter()
+        .all(|c| c.fg == Color::Reset && c.bg == Color::Reset));
+    assert_eq!(text(&mono), text(&big));
+    // Any size, no panic.
+    for (w, h) in [(40, 12), (60, 20), (200, 60), (24, 8)] {
+        render(&app, w, h);
+    }
+}
+
+/// `[` and `]` move the plane by one spacing (building on a plane asked for and not yet
+/// shown, wrapping in y), `y` puts it through the cell shown, `v` switches to the one-cell
+/// view and back; a scene with one cell says it has no slice.
+#[test]
+fn slice_keys_move_the_plane_and_switch_the_view() {
+    let mut app = suspension_app(ColorMode::Basic, 1);
+    let slice_of = |e: &[Effect]| match e {
+        [Effect::Send(Command::Slice(y))] => Some(*y),
+        _ => None,
+    };
+    assert_eq!(slice_of(&app.update(Action::SliceUp)), Some(16.0));
+    assert_eq!(slice_of(&app.update(Action::SliceUp)), Some(17.0));
+    for _ in 0..3 {
+        app.update(Action::SliceDown);
+    }
+    assert_eq!(app.slice.asked, Some(14.0));
+    // The frame that shows the plane clears the request.
+    let mut f = suspension_frame(1);
+    std::sync::Arc::make_mut(f.slice.as_mut().unwrap()).y = 14.0;
+    app.on_event(Event::Frame(Box::new(f)));
+    assert_eq!(app.slice.asked, None);
+    assert!(text(&render(&app, 80, 24)).contains("y 14.0 · cell 2/4"));
+    // Through the cell shown: its centroid y (43.2) modulo L_y.
+    let y = slice_of(&app.update(Action::SliceToCell)).expect("a plane");
+    assert!((y - 13.2).abs() < 1e-9, "{y}");
+    assert!(app
+        .message
+        .as_ref()
+        .unwrap()
+        .text
+        .contains("slice through cell 2"));
+    // Wrapping below y = 0.
+    app.slice.asked = Some(0.5);
+    assert_eq!(slice_of(&app.update(Action::SliceDown)), Some(29.5));
+    // v: the one cell, then the slice again.
+    assert!(app.update(Action::ToggleSlice).is_empty());
+    let t = text(&render(&app, 80, 24));
+    assert!(t.contains("cell 2/4 · shear plane x–z"), "{t}");
+    app.update(Action::ToggleSlice);
+    assert!(text(&render(&app, 80, 24)).contains("y 14.0 · cell 2/4"));
+    // From the phase panel, v goes to the slice.
+    app.update(Action::TogglePhase);
+    app.update(Action::ToggleSlice);
+    assert!(!app.phase && !app.slice.one_cell);
+    // The run ended: the plane stays, the view still switches.
+    app.on_event(Event::Finished(rheoscope::runner::StopReason::Completed));
+    assert!(app.update(Action::SliceUp).is_empty());
+    assert!(app.message.as_ref().unwrap().text.contains("run has ended"));
+    // One cell: no slice.
+    let mut one = fresh();
+    for a in [Action::ToggleSlice, Action::SliceUp, Action::SliceToCell] {
+        assert!(one.update(a).is_empty());
+        assert!(one.message.as_ref().unwrap().text.contains("several cells"));
+    }
+}
+
+/// Drawing the slice changes nothing in the run: a suspension stepped with a frame, slice and
+/// profiles at every step boundary (and the plane moved) ends bit for bit where one stepped
+/// with no frames ends.
+#[test]
+fn the_slice_does_not_change_the_run() {
+    use rheoscope::preset::{Override, Plan};
+    use rheoscope::runner::{run_loop, RunOptions};
+    let sets: Vec<Override> = [
+        ("box.size", "[16, 16, 16]"),
+        ("cells.radius", "3.0"),
+        ("cells.mesh_frequency", "3"),
+        ("cells.kappa_b", "0.00045"),
+        ("cells.hematocrit", "0.2"),
+    ]
+    .iter()
+    .map(|(k, v)| Override::parse(&format!("{k}={v}")).unwrap())
+    .collect();
+    let plan = Plan::load("suspension", &sets).unwrap();
+    let dir = scratch("rheoscope-slice-bits-");
+    let go = |frames: Option<Duration>| {
+        let world = rheoscope::scene::World::new(&plan).unwrap();
+        let (ctx, crx) = std::sync::mpsc::channel();
+        let (etx, erx) = std::sync::mpsc::channel();
+        for y in [3.0, 7.5, f64::NAN] {
+            ctx.send(Command::Slice(y)).unwrap();
+        }
+        let opts = RunOptions {
+            total_steps: 30,
+            cancel: Default::default(),
+            paused: false,
+            out_dir: dir.clone(),
+            frame_every: frames,
+            open_ended: false,
+            autosave: None,
+        };
+        let out = run_loop(world, opts, crx, etx);
+        let events: Vec<Event> = erx.try_iter().collect();
+        (out, events)
+    };
+    let (a, ea) = go(Some(Duration::ZERO));
+    let (b, _) = go(None);
+    let slices = ea
+        .iter()
+        .filter(|e| matches!(e, Event::Frame(f) if f.slice.is_some() && f.profiles.is_some()))
+        .count();
+    assert!(slices >= 30, "{slices} frames with a slice");
+    assert!(ea
+        .iter()
+        .any(|e| matches!(e, Event::Rejected(w) if w.contains("finite"))));
+    assert!(ea
+        .iter()
+        .any(|e| matches!(e, Event::Frame(f) if f.slice.as_ref().is_some_and(|s| s.y == 7.5))));
+    let bits = |w: &rheoscope::scene::World| -> Vec<u64> {
+        let f = w.fluid.as_ref().unwrap().populations();
+        let x = w.cells.as_ref().unwrap().x.concat();
+        f.iter().chain(&x).map(|v| v.to_bits()).collect()
+    };
+    assert_eq!(a.world.step, 30);
+    assert!(
+        bits(&a.world) == bits(&b.world),
+        "the slice changed the run"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The column and row where `pat` starts, one character per cell.
+fn find_cells(buf: &Buffer, pat: &str) -> Option<(u16, u16)> {
+    let pat: Vec<String> = pat.chars().map(|c| c.to_string()).collect();
+    let a = buf.area;
+    for y in 0..a.height {
+        for x in 0..a.width.saturating_sub(pat.len() as u16) {
+            if pat
+                .iter()
+                .enumerate()
+                .all(|(i, c)| buf[(x + i as u16, y)].symbol() == c)
+            {
+                return Some((x, y));
+            }
+        }
+    }
+    None
+}
+
+/// The slice of a real suspension: at 120×40 the labelled profiles beside it; `]` and `[` move
+/// the plane, `c` and `y` put it through the next cell, `v` switches to the one cell and back,
+/// the help lists the keys, and at 80×24 the compact form shows; `q` exits 0.
+#[test]
+fn tmux_suspension_slice_moves_switches_and_fits_80x24() {
+    if !have_tmux() {
+        return;
+    }
+    let dir = scratch("rheoscope-tui-slice-");
+    let bin = env!("CARGO_BIN_EXE_rheoscope");
+    let script = format!(
+        "cd '{}' && '{bin}' tui suspension-ht45 --set run.strain=500 --autosave 0; echo EXIT=$?; sleep 60",
+        dir.display()
+    );
+    let tmux = tmux_in("slice");
+    tmux.start_sized(&script, 120, 40);
+    let is_braille = |c: char| ('\u{2801}'..='\u{28ff}').contains(&c);
+    tmux.wait_for("the slice", 120, |c| {
+        c.contains("suspension · slice y 15.0 · cell 1/36")
+            && c.contains("Ht(z)")
+            && c.contains("u_x(z) ±")
+            && c.contains("bottom wall")
+            && c.chars().filter(|ch| is_braille(*ch)).count() > 200
+    });
+    tmux.literal("]");
+    tmux.wait_for("the plane at y 16", 10, |c| c.contains("slice y 16.0"));
+    tmux.literal("[");
+    tmux.literal("[");
+    tmux.wait_for("the plane at y 14", 10, |c| c.contains("slice y 14.0"));
+    tmux.keys("c");
+    tmux.wait_for("the next cell", 10, |c| c.contains("cell 2/36"));
+    tmux.keys("y");
+    let through = tmux.wait_for("the plane through cell 2", 10, |c| {
+        c.contains("slice through cell 2 at y") && c.contains("cell 2/36 (filled)")
+    });
+    let at = through.find("slice through cell 2 at y ").unwrap() + 26;
+    let y: String = through[at..]
+        .chars()
+        .take_while(|c| *c != ' ' && *c != '\n')
+        .collect();
+    tmux.wait_for("the title at the cell's y", 10, |c| {
+        c.contains(&format!("slice y {y} · cell 2/36"))
+    });
+    tmux.keys("v");
+    tmux.wait_for("the one-cell view", 10, |c| {
+        c.contains("cell 2/36 · shear plane x–z") && !c.contains("Ht(z)")
+    });
+    tmux.keys("v");
+    tmux.wait_for("the slice again", 10, |c| {
+        c.contains("suspension · slice y")
+    });
+    tmux.keys("?");
+    tmux.wait_for("the help with the slice keys", 5, |c| {
+        c.contains("suspension slice / one cell") && c.contains("slice through the cell shown")
+    });
+    tmux.keys("Escape");
+    tmux.cmd(&["resize-window", "-t", "t", "-x", "80", "-y", "24"]);
+    tmux.wait_for("the compact form at 80×24", 10, |c| {
+        c.lines().count() <= 25
+            && c.contains(&format!("y {y} · cell 2/36"))
+            && c.contains("Ht")
+            && c.contains("u_x")
+            && c.contains("wall")
+    });
+    tmux.keys("q");
+    let after = tmux.wait_for("exit", 30, |c| c.contains("EXIT="));
+    assert!(after.contains("EXIT=0"), "exit code:\n{after}");
+    assert!(
+        !after.contains("Ht(z)") && !after.contains("parameters"),
+        "{after}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,6 +5,7 @@
 
 pub mod cells;
 pub mod profiles;
+pub mod slice;
 pub mod sweep;
 
 use serde_json::{json, Map, Value};

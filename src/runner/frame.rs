@@ -1,8 +1,18 @@
 //! What the UI draws: the frame of a world (the selected cell's cross-section, the
-//! parameters and dimensionless groups), made in the solver thread about ten times a second.
+//! parameters and dimensionless groups; for several cells the slice of the whole suspension
+//! and its layer profiles), made in the solver thread about ten times a second.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use super::SweepStatus;
+use crate::observe::slice::{instant_profiles, sections, Segment};
+use crate::observe::Observer;
 use crate::scene::World;
+
+/// The slice and the profiles are made again no sooner than this many times their own cost
+/// after the last: they take at most 2 % of the solver's time, whatever the box.
+const EXTRAS_BUDGET: u32 = 50;
 
 /// What the UI draws, sent about ten times a second: small, owned, no locks.
 #[derive(Clone, Debug, Default)]
@@ -22,6 +32,37 @@ pub struct Frame {
     pub params: ParamsView,
     /// The sweep point under way, if one is.
     pub sweep: Option<SweepStatus>,
+    /// The vertex centroid of the cell shown (not wrapped into the box).
+    pub centroid: [f64; 3],
+    /// Every cell's cross-section with one plane y = const (scenes with several cells).
+    pub slice: Option<Arc<SliceView>>,
+    /// The layer profiles Ht(z) and u_x(z) (scenes with several cells and a fluid).
+    pub profiles: Option<Arc<ProfileView>>,
+}
+
+/// The suspension cut by the plane y = `y`, in box coordinates (x, z).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SliceView {
+    /// The plane, 0 ≤ y < L_y.
+    pub y: f64,
+    /// The box (L_x, L_y, L_z): periodic in x and y, walls at z = 0 and z = L_z.
+    pub size: [f64; 3],
+    /// Each cell's section, in cell order (empty for a cell the plane misses); a section
+    /// across x = 0 or x = L_x comes with its copy one period over, to be clipped to the box.
+    pub cells: Vec<Vec<Segment>>,
+}
+
+/// The layer profiles at the node centres z = k + ½.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ProfileView {
+    /// Haematocrit per layer now (cell volume over layer volume).
+    pub ht: Vec<f64>,
+    /// Mean u_x per layer now.
+    pub ux: Vec<f64>,
+    /// The wall speed U (top wall +U, bottom −U).
+    pub wall_speed: f64,
+    /// The averages since the warm-up (Ht, u_x), once there are samples.
+    pub mean: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// The parameters a UI shows, in lattice units, with the dimensionless groups.
@@ -108,6 +149,118 @@ pub fn frame(world: &World, cell: usize) -> Frame {
         f.cell = k;
         f.n_cells = c.n_cells;
         f.outline = outline;
+        f.centroid = s.centroid;
     }
     f
+}
+
+/// The slice through y = `y` (modulo L_y) of a world with several cells.
+pub fn slice(world: &World, y: f64) -> Option<SliceView> {
+    let c = world.cells.as_ref().filter(|c| c.n_cells > 1)?;
+    let size = world.plan.box_size?.map(|n| n as f64);
+    let y = y.rem_euclid(size[1]);
+    Some(SliceView {
+        y,
+        size,
+        cells: sections(&c.x, c.nv(), &c.reference.triangles, size, y),
+    })
+}
+
+/// The profiles of a world with several cells now, with the observer's averages.
+pub fn profiles(world: &World, observer: &Observer) -> Option<ProfileView> {
+    world.cells.as_ref().filter(|c| c.n_cells > 1)?;
+    let (ht, ux) = instant_profiles(world)?;
+    let mean = observer
+        .cell_observer()
+        .and_then(|co| co.profiles(world))
+        .map(|p| (p.ht, p.ux));
+    Some(ProfileView {
+        ht,
+        ux,
+        wall_speed: world.fluid.as_ref().map_or(0.0, |f| f.wall_speed()),
+        mean,
+    })
+}
+
+/// Makes a run's frames: when they are due, which cell they show, the plane of the slice, and
+/// the slice and profiles kept between their updates (which keep to [`EXTRAS_BUDGET`]).
+/// Everything here reads the world; nothing it does changes the run.
+pub(super) struct Framer {
+    every: Option<Duration>,
+    last: Instant,
+    /// The cell shown.
+    pub cell: usize,
+    /// The plane asked for (None: the middle of the box).
+    slice_y: Option<f64>,
+    slice: Option<Arc<SliceView>>,
+    profiles: Option<Arc<ProfileView>>,
+    next_extras: Instant,
+}
+
+impl Framer {
+    /// Frames about every `every` (None: none, e.g. headless).
+    pub fn new(every: Option<Duration>) -> Framer {
+        let now = Instant::now();
+        Framer {
+            every,
+            last: now - Duration::from_secs(1),
+            cell: 0,
+            slice_y: None,
+            slice: None,
+            profiles: None,
+            next_extras: now,
+        }
+    }
+
+    /// Show cell `n`; the next frame goes at once.
+    pub fn select_cell(&mut self, n: usize) {
+        self.cell = n;
+        self.last = Instant::now() - Duration::from_secs(1);
+    }
+
+    /// Cut the plane y = `y`; the next frame goes at once and carries it. A non-finite `y`
+    /// is refused.
+    pub fn slice_at(&mut self, y: f64) -> Result<(), String> {
+        if !y.is_finite() {
+            return Err(format!("slice at y = {y}: give a finite y"));
+        }
+        self.slice_y = Some(y);
+        self.now();
+        Ok(())
+    }
+
+    /// A new world (a restart): the slice and profiles of the old one go; the plane stays.
+    pub fn replaced(&mut self) {
+        self.slice = None;
+        self.profiles = None;
+        self.now();
+    }
+
+    fn now(&mut self) {
+        let now = Instant::now();
+        self.next_extras = now;
+        self.last = now - Duration::from_secs(1);
+    }
+
+    /// The frame of the world now if one is due.
+    pub fn due(&mut self, world: &World, observer: &Observer) -> Option<Frame> {
+        let every = self.every?;
+        if self.last.elapsed() < every {
+            return None;
+        }
+        let mut f = frame(world, self.cell);
+        if f.n_cells > 1 && Instant::now() >= self.next_extras {
+            let t0 = Instant::now();
+            let y = self
+                .slice_y
+                .unwrap_or_else(|| world.plan.box_size.map_or(0.0, |b| b[1] as f64 / 2.0));
+            self.slice = slice(world, y).map(Arc::new);
+            self.profiles = profiles(world, observer).map(Arc::new);
+            self.next_extras = Instant::now() + every.max(t0.elapsed() * EXTRAS_BUDGET);
+        }
+        f.slice = self.slice.clone();
+        f.profiles = self.profiles.clone();
+        self.last = Instant::now();
+        Some(f)
+    }
 }

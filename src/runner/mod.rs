@@ -18,7 +18,8 @@ mod frame;
 mod good;
 pub mod sweep;
 use autosave::Autosave;
-pub use frame::{frame, Frame, ParamsView};
+use frame::Framer;
+pub use frame::{frame, Frame, ParamsView, ProfileView, SliceView};
 use good::{GoodState, KEEP_EVERY};
 pub use sweep::SweepStatus;
 use sweep::Sweeper;
@@ -45,6 +46,8 @@ pub enum Command {
     Export,
     /// Show cell `n` (modulo the number of cells) in the frames.
     SelectCell(usize),
+    /// Cut the suspension's slice in the frames at y (modulo L_y).
+    Slice(f64),
     /// Start again from a world built (off the solver thread) from the run's preset.
     Replace(Fresh),
     /// Start an automatic sweep (one point per value), or stop the one under way (None).
@@ -282,8 +285,7 @@ pub fn run_loop_with(
     commands: Receiver<Command>,
     events: Sender<Event>,
 ) -> Outcome {
-    let mut shown_cell = 0usize;
-    let mut last_frame = Instant::now() - Duration::from_secs(1);
+    let mut framer = Framer::new(opts.frame_every);
     let mut paused = opts.paused;
     let mut stepping = Duration::ZERO;
     let start_step = world.step;
@@ -386,14 +388,17 @@ pub fn run_loop_with(
                         }
                     }
                 }
-                Some(Command::SelectCell(n)) => {
-                    shown_cell = n;
-                    last_frame = Instant::now() - Duration::from_secs(1);
+                Some(Command::SelectCell(n)) => framer.select_cell(n),
+                Some(Command::Slice(y)) => {
+                    if let Err(why) = framer.slice_at(y) {
+                        let _ = events.send(Event::Rejected(why));
+                    }
                 }
                 Some(Command::Replace(Fresh(w))) => {
                     world = *w;
                     observer = Observer::for_world(&world);
                     sweeper = Sweeper::default();
+                    framer.replaced();
                     last_good = Some(GoodState::of(&world, &observer));
                     next_keep = world.step + KEEP_EVERY;
                     let s = observer.sample(&world).clone();
@@ -403,13 +408,9 @@ pub fn run_loop_with(
                 Some(Command::Stop) => paused = false,
                 None => {}
             }
-            if let Some(every) = opts.frame_every {
-                if last_frame.elapsed() >= every {
-                    let mut f = frame(&world, shown_cell);
-                    f.sweep = sweeper.status(world.strain);
-                    let _ = events.send(Event::Frame(Box::new(f)));
-                    last_frame = Instant::now();
-                }
+            if let Some(mut f) = framer.due(&world, &observer) {
+                f.sweep = sweeper.status(world.strain);
+                let _ = events.send(Event::Frame(Box::new(f)));
             }
             if stop {
                 opts.cancel.store(true, Ordering::SeqCst);
@@ -497,13 +498,9 @@ pub fn run_loop_with(
             observer.samples.push(s.clone());
             let _ = events.send(Event::Sample(s));
         }
-        if let Some(every) = opts.frame_every {
-            if last_frame.elapsed() >= every {
-                let mut f = frame(&world, shown_cell);
-                f.sweep = sweeper.status(world.strain);
-                let _ = events.send(Event::Frame(Box::new(f)));
-                last_frame = Instant::now();
-            }
+        if let Some(mut f) = framer.due(&world, &observer) {
+            f.sweep = sweeper.status(world.strain);
+            let _ = events.send(Event::Frame(Box::new(f)));
         }
         if last_report.elapsed() > Duration::from_millis(200) {
             let sps = steps_since as f64 / time_since.as_secs_f64().max(1e-9);

@@ -247,6 +247,8 @@ pub struct App {
     pub quit: Option<Quit>,
     /// The cell asked for.
     pub wanted_cell: usize,
+    /// The suspension slice: shown or not, the plane asked for.
+    pub slice: super::slice::SliceChoice,
 }
 
 impl App {
@@ -291,6 +293,7 @@ impl App {
             color,
             quit: None,
             wanted_cell: 0,
+            slice: Default::default(),
         };
         if let Some(f) = first {
             app.set_frame(f);
@@ -362,6 +365,7 @@ impl App {
             .map(|p| p[0].abs().max(p[1].abs()))
             .fold(0.0, f64::max);
         self.extent = self.extent.max(far * 1.15);
+        self.slice_shown(&f);
         self.step = self.step.max(f.step);
         if f.step >= self.step {
             self.strain = f.strain;
@@ -385,6 +389,7 @@ impl App {
                 | MorePoints
                 | FewerPoints
                 | OpenPicker
+                | ToggleSlice
         );
         if self.state == RunState::Starting && needs_run {
             self.say(
@@ -512,6 +517,7 @@ impl App {
                 self.picker = Some(Picker::discover());
                 vec![]
             }
+            ToggleSlice | SliceDown | SliceUp | SliceToCell => self.slice_key(action),
             SweepUp => self.sweep(true),
             SweepDown => self.sweep(false),
             StopSweep => vec![Effect::Send(Command::Sweep(None))],
@@ -659,6 +665,7 @@ impl App {
         self.strain = 0.0;
         self.extent = 0.0;
         self.frame = None;
+        self.slice.asked = None;
         self.state = RunState::Running;
         if let Some(f) = first {
             self.set_frame(f);

@@ -28,6 +28,14 @@ pub enum Action {
     Export,
     /// Show the next cell.
     NextCell,
+    /// Show the suspension's slice or the one cell (scenes with several cells).
+    ToggleSlice,
+    /// Move the slice's plane towards −y.
+    SliceDown,
+    /// Move the slice's plane towards +y.
+    SliceUp,
+    /// Move the slice's plane through the cell shown.
+    SliceToCell,
     /// Start again from the preset.
     Restart,
     /// Show the phase panel (sweep points against Ca*) or the cell.
@@ -138,6 +146,30 @@ pub const KEYMAP: &[Binding] = &[
         label: "c",
         action: Action::NextCell,
         help: "show the next cell",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('v'), NONE)],
+        label: "v",
+        action: Action::ToggleSlice,
+        help: "suspension slice / one cell",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('['), NONE)],
+        label: "[",
+        action: Action::SliceDown,
+        help: "move the slice −1 in y",
+    },
+    Binding {
+        keys: &[(KeyCode::Char(']'), NONE)],
+        label: "]",
+        action: Action::SliceUp,
+        help: "move the slice +1 in y",
+    },
+    Binding {
+        keys: &[(KeyCode::Char('y'), NONE)],
+        label: "y",
+        action: Action::SliceToCell,
+        help: "slice through the cell shown",
     },
     Binding {
         keys: &[(KeyCode::Char('r'), NONE)],

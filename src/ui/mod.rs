@@ -15,6 +15,7 @@ pub mod keys;
 mod params;
 pub mod picker;
 mod session;
+pub mod slice;
 mod sweep;
 pub mod view;
 

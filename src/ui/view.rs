@@ -125,7 +125,10 @@ pub fn num(x: f64) -> String {
 pub fn render(app: &App, area: Rect, buf: &mut Buffer) {
     let pal = Palette::of(app);
     let msg_lines = message_height(app, area);
-    let top_h: u16 = if area.height >= 36 {
+    let slice = !app.phase && super::slice::shows(app);
+    let top_h: u16 = if area.height >= 36 && slice {
+        (area.height - 2) / 2
+    } else if area.height >= 36 {
         (area.height - 2) * 2 / 5
     } else {
         12
@@ -144,6 +147,8 @@ pub fn render(app: &App, area: Rect, buf: &mut Buffer) {
     super::params::render_params(app, pal, params, buf);
     if app.phase {
         super::sweep::render_phase(app, pal, cell, buf);
+    } else if slice {
+        super::slice::render_suspension(app, pal, cell, buf);
     } else {
         render_cell(app, pal, cell, buf);
     }
