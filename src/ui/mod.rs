@@ -185,16 +185,25 @@ fn event_loop_io(
     app: &mut App,
     session: &mut Session,
 ) -> std::io::Result<()> {
-    let mut last_draw = Instant::now() - FRAME;
+    let mut next_draw = Instant::now();
     let mut redraw_now = true;
     loop {
-        if redraw_now || last_draw.elapsed() >= FRAME {
+        let now = Instant::now();
+        if redraw_now || now >= next_draw {
             terminal.draw(|f| view::render(app, f.area(), f.buffer_mut()))?;
-            last_draw = Instant::now();
             redraw_now = false;
+            // A fixed cadence, so the loop's own latency does not stretch every frame; a
+            // draw more than a frame late starts it again.
+            if now >= next_draw {
+                next_draw = if now - next_draw < FRAME {
+                    next_draw + FRAME
+                } else {
+                    now + FRAME
+                };
+            }
         }
-        let wait = FRAME
-            .saturating_sub(last_draw.elapsed())
+        let wait = next_draw
+            .saturating_duration_since(Instant::now())
             .clamp(Duration::from_millis(1), TICK);
         if event::poll(wait)? {
             // Everything the terminal has queued, then draw once.
