@@ -192,10 +192,10 @@ fn event_loop_io(
         if redraw_now || now >= next_draw {
             terminal.draw(|f| view::render(app, f.area(), f.buffer_mut()))?;
             redraw_now = false;
-            // A fixed cadence, so the loop's own latency does not stretch every frame; a
-            // draw more than a frame late starts it again.
+            // A fixed cadence, so the loop's own latency does not stretch every frame: a late
+            // draw is caught up; one more than five frames late starts the cadence again.
             if now >= next_draw {
-                next_draw = if now - next_draw < FRAME {
+                next_draw = if now - next_draw < 5 * FRAME {
                     next_draw + FRAME
                 } else {
                     now + FRAME
