@@ -18,7 +18,7 @@ const DENSE_HT: f64 = 0.4;
 const PAPER_DENSE_HT: f64 = 0.58;
 
 /// The strain the longest measured run of that setting with every remedy has passed.
-const DENSE_STRAIN_REACHED: f64 = 9.0;
+const DENSE_STRAIN_REACHED: f64 = 10.0;
 
 /// The numerical remedies of a dense suspension a plan uses (see [`coarse_suspension_verdict`]).
 #[derive(Clone, Copy, Debug)]
