@@ -17,9 +17,6 @@ const DENSE_HT: f64 = 0.4;
 /// within 2.5 strain units (the paper's 55 and 65 % settings).
 const PAPER_DENSE_HT: f64 = 0.58;
 
-/// The strain the longest measured run of that setting with every remedy has passed.
-const DENSE_STRAIN_REACHED: f64 = 10.0;
-
 /// The numerical remedies of a dense suspension a plan uses (see [`coarse_suspension_verdict`]).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct DenseNumerics {
@@ -80,7 +77,7 @@ pub(super) fn coarse_suspension_verdict(
             .collect();
             let h = 100.0 * h;
             if ways.is_empty() {
-                format!("hematocrit: at {h:.0} % between the wall layers, r = 9 suspensions are not yet shown to last 20 strain units (one run with these settings passed strain {DENSE_STRAIN_REACHED}; docs/stability.md)")
+                format!("hematocrit: at {h:.0} % between the wall layers, r = 9 suspensions are not yet shown to last 20 strain units at every seed and Ca (one run with these settings did; docs/stability.md)")
             } else {
                 format!(
                     "hematocrit: at {h:.0} % between the wall layers, r = 9 suspensions were measured to stop within 2.5 strain units; use {} (docs/stability.md)",
