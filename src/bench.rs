@@ -62,9 +62,11 @@ pub struct Roofline {
     pub effective_cores: f64,
     /// Bytes per lattice update the limit is computed with.
     pub bytes_per_update: f64,
-    /// In-place read–modify–write bandwidth, all threads, GB/s.
+    /// Bandwidth of the fluid kernel's own access pattern, all threads, GB/s.
     pub bandwidth_gbs: f64,
-    /// bandwidth / bytes per update, million updates per second.
+    /// The best access pattern of the probe (`bench lbm` lists them), all threads, GB/s.
+    pub bandwidth_best_gbs: f64,
+    /// best bandwidth / bytes per update, million updates per second.
     pub limit_mlups: f64,
     /// The timed MLUPS / limit_mlups.
     pub fraction_of_limit: f64,
@@ -80,12 +82,13 @@ impl Roofline {
         mlups: f64,
         cores: f64,
     ) -> Roofline {
-        let bw = crate::fluid::bench::bandwidth_gbs(size, precision, 5);
-        let limit = bw * 1e3 / bytes_per_update;
+        let (bw, best) = crate::fluid::bench::bandwidth_gbs(size, precision, 5);
+        let limit = best * 1e3 / bytes_per_update;
         Roofline {
             effective_cores: cores,
             bytes_per_update,
             bandwidth_gbs: bw,
+            bandwidth_best_gbs: best,
             limit_mlups: limit,
             fraction_of_limit: mlups / limit,
         }
@@ -700,7 +703,7 @@ impl std::fmt::Display for StepBenchReport {
         }
         let rf = &r.roofline;
         writeln!(
-            f,"  {}: {:.1} MLUPS, {:.1} with 1 thread; the fluid's limit {:.1} MLUPS ({:.0} B per update at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
+            f,"  {}: {:.1} MLUPS, {:.1} with 1 thread; the fluid's limit {:.1} MLUPS ({:.0} B per update at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_best_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
         Ok(())
     }
 }
@@ -728,7 +731,7 @@ impl std::fmt::Display for IbmBenchReport {
         }
         let rf = &r.roofline;
         writeln!(
-            f,"  {}: {:.1} MLUPS through spreading, velocity and interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
+            f,"  {}: {:.1} MLUPS through spreading, velocity and interpolation, {:.1} with 1 thread; limit {:.1} MLUPS ({:.0} B per node at {:.1} GB/s), {:.0}% of it; effective cores {:.2}", r.kernel, r.mlups, r.mlups_1t, rf.limit_mlups, rf.bytes_per_update, rf.bandwidth_best_gbs, 100.0 * rf.fraction_of_limit, rf.effective_cores)?;
         Ok(())
     }
 }

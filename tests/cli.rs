@@ -288,6 +288,36 @@ fn bench_ibm_and_step_report_the_interface_keys() {
 }
 
 /// `rheoscope bench ARGS… --json`, which must succeed, as parsed JSON.
+/// `bench lbm` reports the bandwidth of every probe pattern with 1 and N threads; the limit is
+/// the best of them over the bytes per update (so no pattern it lists beats it), and the
+/// fraction is the timed rate over that limit.
+#[test]
+fn bench_lbm_limit_is_the_best_probe_pattern() {
+    let j = bench_json(&["lbm", "--size", "24x8x8", "--steps", "2"]);
+    let bpu = j["bytes_per_update"].as_f64().unwrap();
+    for (sfx, mlups) in [("", "mlups"), ("_1t", "mlups_1t")] {
+        let pats = j[format!("bandwidth_patterns{sfx}")]
+            .as_object()
+            .unwrap()
+            .clone();
+        for name in ["rows", "streams", "rmw"] {
+            let v = pats[name].as_f64().unwrap();
+            assert!(v > 0.0 && v.is_finite(), "{name}{sfx} = {v}");
+        }
+        let best = j[format!("bandwidth_best_gbs{sfx}")].as_f64().unwrap();
+        let top = pats
+            .values()
+            .map(|v| v.as_f64().unwrap())
+            .fold(0.0, f64::max);
+        assert_eq!(best, top, "the best of the patterns{sfx}");
+        assert_eq!(j[format!("bandwidth_gbs{sfx}")], pats["rows"]);
+        let limit = j[format!("limit_mlups{sfx}")].as_f64().unwrap();
+        assert!((limit - best * 1e3 / bpu).abs() < 1e-9 * limit);
+        let f = j[mlups].as_f64().unwrap() / limit;
+        assert!((j[format!("fraction_of_limit{sfx}")].as_f64().unwrap() - f).abs() < 1e-12 * f);
+    }
+}
+
 fn bench_json(args: &[&str]) -> serde_json::Value {
     let out = rheoscope()
         .arg("bench")

@@ -4,7 +4,7 @@
 //! one-node edge/remainder paths of the kernel are both exercised.
 
 use rheoscope::fluid::{
-    equilibrium, nu_from_tau, Collision, Fluid, FluidParams, InitialFlow, Precision, CS2,
+    equilibrium, nu_from_tau, Collision, Fluid, FluidParams, InitialFlow, Precision, C, CS2, OPP, W,
 };
 
 fn run(f: &mut Fluid, n: usize) {
@@ -396,4 +396,135 @@ fn helpers_consistent() {
     assert!(((f.tau_minus() - 0.5) * 0.7 - 0.25).abs() < 1e-15);
     assert!(((tm - 0.5) * 0.4 - 0.25).abs() < 1e-15);
     assert!((nu_from_tau(0.8) - CS2 * 0.3).abs() < 1e-16);
+}
+
+/// One step of the model written the plain way: pull streaming between two lattices, periodic in
+/// x and y, Ladd's moving half-way bounce-back at z = 0 (wall velocity −u) and z = nz (+u), and
+/// the BGK/TRT collision with the Guo source of `force` (per node, body force included).
+/// `f` is `[node][q]` in canonical order, as `Fluid::populations` gives it.
+fn plain_step(
+    f: &[f64],
+    size: [usize; 3],
+    tau: (f64, f64),
+    u_wall: f64,
+    force: &[[f64; 3]],
+) -> Vec<f64> {
+    let [nx, ny, nz] = size;
+    let n = nx * ny * nz;
+    let (op, om) = (1.0 / tau.0, 1.0 / tau.1);
+    // post-collision populations
+    let mut post = vec![0.0; 19 * n];
+    for x in 0..n {
+        let g = &f[19 * x..19 * x + 19];
+        let rho: f64 = g.iter().sum();
+        let mut u = [0.0; 3];
+        for (q, c) in C.iter().enumerate() {
+            for d in 0..3 {
+                u[d] += g[q] * c[d] as f64;
+            }
+        }
+        let fo = force[x];
+        let u: [f64; 3] = std::array::from_fn(|d| (u[d] + 0.5 * fo[d]) / rho);
+        let feq = equilibrium(rho, u);
+        let cu = |q: usize| (0..3).map(|d| C[q][d] as f64 * u[d]).sum::<f64>();
+        let cf = |q: usize| (0..3).map(|d| C[q][d] as f64 * fo[d]).sum::<f64>();
+        let uf: f64 = (0..3).map(|d| u[d] * fo[d]).sum();
+        for q in 0..19 {
+            let o = OPP[q];
+            let (fp, fm) = (0.5 * (g[q] + g[o]), 0.5 * (g[q] - g[o]));
+            let (ep, em) = (0.5 * (feq[q] + feq[o]), 0.5 * (feq[q] - feq[o]));
+            // Guo: w [9 (c·u)(c·F) − 3 u·F] (even) + w 3 c·F (odd), each with its (1 − ω/2)
+            let sp = W[q] * (9.0 * cu(q) * cf(q) - 3.0 * uf);
+            let sm = W[q] * 3.0 * cf(q);
+            post[19 * x + q] = g[q] - op * (fp - ep) - om * (fm - em)
+                + (1.0 - 0.5 * op) * sp
+                + (1.0 - 0.5 * om) * sm;
+        }
+    }
+    let mut out = vec![0.0; 19 * n];
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = i + nx * (j + ny * k);
+                for q in 0..19 {
+                    let c = C[q];
+                    let ks = k as isize - c[2] as isize;
+                    out[19 * x + q] = if ks < 0 || ks >= nz as isize {
+                        // came back from the wall: f_q = f*_opp − 6 w (c_opp · u_w)
+                        let uw = if ks < 0 { -u_wall } else { u_wall };
+                        let o = OPP[q];
+                        post[19 * x + o] - 6.0 * W[o] * C[o][0] as f64 * uw
+                    } else {
+                        let is = (i as isize - c[0] as isize).rem_euclid(nx as isize) as usize;
+                        let js = (j as isize - c[1] as isize).rem_euclid(ny as isize) as usize;
+                        post[19 * (is + nx * (js + ny * ks as usize)) + q]
+                    };
+                }
+            }
+        }
+    }
+    out
+}
+
+// 9. The in-place kernel against the plain step. Setup: boxes whose x sizes hit every path of the
+// sweep (one node; two end nodes only; end nodes with chunks of 1, 2, 4 and 8), populations
+// 10 % off equilibrium at random, moving walls, a non-uniform force field plus a body force,
+// BGK and TRT, six steps (both parities of the AA pattern, twice over). Reference: `plain_step`.
+// Tolerance: 1e-15 absolute on populations of about 0.05, i.e. a few units in the last place:
+// the two differ only in the order of their sums.
+#[test]
+fn in_place_kernel_equals_the_plain_step() {
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for size in [[1, 1, 3], [2, 3, 4], [5, 2, 3], [12, 3, 4], [27, 4, 5]] {
+        for collision in [Collision::Bgk, Collision::Trt { magic: 0.25 }] {
+            let params = FluidParams {
+                tau: 0.8,
+                collision,
+                body_force: [2e-6, -1e-6, 0.0],
+                precision: Precision::F64,
+            };
+            let u_wall = 0.03;
+            let mut fl = Fluid::new(size, &params, u_wall, true, InitialFlow::Rest);
+            let n = fl.nodes();
+            let mut pops = Vec::with_capacity(19 * n);
+            for _ in 0..n {
+                let u = [0.02 * rnd(), 0.02 * rnd(), 0.02 * rnd()];
+                let rho = 1.0 + 0.05 * rnd();
+                for v in equilibrium(rho, u) {
+                    pops.push(v * (1.0 + 0.1 * rnd()));
+                }
+            }
+            fl.set_populations(&pops);
+            let ff = fl.force_field_mut().unwrap();
+            let mut force = vec![[0.0; 3]; n];
+            for (x, fo) in force.iter_mut().enumerate() {
+                for (d, v) in [&mut ff.fx, &mut ff.fy, &mut ff.fz].into_iter().enumerate() {
+                    v[x] = 1e-4 * rnd();
+                    fo[d] = v[x] + params.body_force[d];
+                }
+            }
+            let tau_m = fl.tau_minus();
+            let mut want = pops;
+            for step in 0..6 {
+                fl.step();
+                want = plain_step(&want, size, (params.tau, tau_m), u_wall, &force);
+                let got = fl.populations();
+                let worst = got
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst < 1e-15,
+                    "{size:?} {collision:?} step {step}: populations differ by {worst:e}"
+                );
+            }
+        }
+    }
 }

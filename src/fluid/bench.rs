@@ -1,9 +1,11 @@
 //! Fluid kernel benchmark: MLUPS with 1 and N threads, the CPU the threads actually got, and the
-//! in-place bandwidth measured in the same process with the kernel's own access pattern.
+//! bandwidth measured in the same process: with the kernel's own access pattern and with the
+//! other patterns the probe knows, the best of which gives the limit.
 
-use super::kernel::{touch_in_place, Lattice};
+use super::kernel::{Lattice, Pattern};
 use super::{Collision, Fluid, FluidParams, InitialFlow, Precision};
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// Result of [`bench_lbm`].
@@ -22,13 +24,24 @@ pub struct LbmBenchReport {
     pub mlups_1t: f64,
     /// Bytes moved per node update (304 for f64 in place, 152 for f32).
     pub bytes_per_update: f64,
-    /// In-place read–modify–write bandwidth, `threads` threads, GB/s (median).
+    /// Bandwidth of the kernel's own access pattern (each population's row in turn, read and
+    /// written in place), `threads` threads, GB/s (median).
     pub bandwidth_gbs: f64,
     /// The same with 1 thread, GB/s.
     pub bandwidth_gbs_1t: f64,
-    /// bandwidth / bytes per update, `threads` threads.
+    /// The best of `bandwidth_patterns`, `threads` threads, GB/s.
+    pub bandwidth_best_gbs: f64,
+    /// The best of `bandwidth_patterns_1t`, GB/s.
+    pub bandwidth_best_gbs_1t: f64,
+    /// Median GB/s of every probe pattern on the lattice's storage, `threads` threads: `rows`
+    /// (the kernel's pattern), `streams` (19 streams together), `rmw` (one in-place stream),
+    /// `copy_nt` (a copy with non-temporal stores, where the CPU has them).
+    pub bandwidth_patterns: BTreeMap<String, f64>,
+    /// The same with 1 thread.
+    pub bandwidth_patterns_1t: BTreeMap<String, f64>,
+    /// best bandwidth / bytes per update, `threads` threads.
     pub limit_mlups: f64,
-    /// bandwidth / bytes per update, 1 thread.
+    /// best bandwidth / bytes per update, 1 thread.
     pub limit_mlups_1t: f64,
     /// mlups / limit_mlups.
     pub fraction_of_limit: f64,
@@ -82,7 +95,7 @@ fn pool(threads: usize) -> rayon::ThreadPool {
         .expect("cannot build a rayon thread pool for the benchmark")
 }
 
-/// Bandwidth probe: a lattice-sized buffer touched with the kernel's in-place pattern.
+/// Bandwidth probe: a lattice-sized buffer touched with each [`Pattern`].
 enum Probe {
     F64(Lattice<f64>),
     F32(Lattice<f32>),
@@ -97,58 +110,80 @@ impl Probe {
         }
     }
 
-    fn bytes_per_sweep(&self, size: [usize; 3]) -> f64 {
-        let s = match self {
-            Probe::F64(_) => 8.0,
-            Probe::F32(_) => 4.0,
-        };
-        2.0 * 19.0 * s * (size[0] * size[1] * size[2]) as f64
+    /// One pass of `p`; returns the bytes it moved.
+    fn sweep(&mut self, p: Pattern) -> f64 {
+        // 1 at run time, so that the passes cannot be optimised away
+        let s = std::hint::black_box(1.0);
+        match self {
+            Probe::F64(l) => {
+                p.run(l, s);
+                p.bytes(l)
+            }
+            Probe::F32(l) => {
+                p.run(l, s);
+                p.bytes(l)
+            }
+        }
     }
 
-    fn sweep(&mut self) {
-        match self {
-            Probe::F64(l) => touch_in_place(l, 1.0),
-            Probe::F32(l) => touch_in_place(l, 1.0),
+    /// GB/s of `passes` passes of `p`.
+    fn time(&mut self, p: Pattern, passes: usize) -> f64 {
+        let t = Instant::now();
+        let mut bytes = 0.0;
+        for _ in 0..passes {
+            bytes += self.sweep(p);
         }
+        bytes / t.elapsed().as_secs_f64() / 1e9
     }
 }
 
-/// In the current pool: warm-up, then `reps` × (`steps_per_rep` steps, then as many bandwidth
-/// sweeps), interleaved so that kernel and bandwidth see the same machine conditions. Returns
-/// (MLUPS samples, GB/s samples, process CPU seconds / wall seconds over the whole block).
-fn time_block(
-    fluid: &mut Fluid,
-    probe: &mut Probe,
-    steps_per_rep: usize,
-    reps: usize,
-) -> (Vec<f64>, Vec<f64>, f64) {
-    let size = fluid.size();
+/// Samples of one timed block: MLUPS, and GB/s per pattern.
+struct Block {
+    mlups: Vec<f64>,
+    gbs: BTreeMap<&'static str, Vec<f64>>,
+    cores: f64,
+}
+
+impl Block {
+    /// Median GB/s per pattern by name, and the best of them.
+    fn bandwidth(&self) -> (BTreeMap<String, f64>, f64) {
+        let m: BTreeMap<String, f64> = self
+            .gbs
+            .iter()
+            .map(|(k, v)| (k.to_string(), median(v)))
+            .collect();
+        let best = m.values().copied().fold(0.0, f64::max);
+        (m, best)
+    }
+}
+
+/// In the current pool: warm-up, then `reps` × (`steps_per_rep` steps, then a few passes of each
+/// probe pattern), interleaved so that kernel and bandwidth see the same machine conditions.
+fn time_block(fluid: &mut Fluid, probe: &mut Probe, steps_per_rep: usize, reps: usize) -> Block {
     let n = fluid.nodes() as f64;
+    let patterns = Pattern::all();
     for _ in 0..steps_per_rep.div_ceil(2).max(2) {
         fluid.step();
     }
-    probe.sweep();
-    probe.sweep();
-    let (mut m, mut b) = (Vec::new(), Vec::new());
+    for &p in &patterns {
+        probe.sweep(p);
+    }
+    let passes = steps_per_rep.div_ceil(4).max(2);
+    let mut mlups = Vec::new();
+    let mut gbs: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let ((), cores) = with_cores(|| {
         for _ in 0..reps {
             let t = Instant::now();
             for _ in 0..steps_per_rep {
                 fluid.step();
             }
-            m.push(n * steps_per_rep as f64 / t.elapsed().as_secs_f64() / 1e6);
-            let t = Instant::now();
-            for _ in 0..steps_per_rep {
-                probe.sweep();
+            mlups.push(n * steps_per_rep as f64 / t.elapsed().as_secs_f64() / 1e6);
+            for &p in &patterns {
+                gbs.entry(p.name()).or_default().push(probe.time(p, passes));
             }
-            b.push(
-                probe.bytes_per_sweep(size) * steps_per_rep as f64
-                    / t.elapsed().as_secs_f64()
-                    / 1e9,
-            );
         }
     });
-    (m, b, cores)
+    Block { mlups, gbs, cores }
 }
 
 /// `f`'s result and the process CPU seconds per wall second it took: how many cores its
@@ -165,28 +200,30 @@ pub fn with_cores<R>(f: impl FnOnce() -> R) -> (R, f64) {
     (r, cores)
 }
 
-/// The in-place read–modify–write bandwidth of a lattice of `size` in `precision`, GB/s, in
-/// the current pool: the median of `reps` sweeps after two warm-up sweeps (the roofline the
-/// whole-step benchmarks compare against).
-pub fn bandwidth_gbs(size: [usize; 3], precision: Precision, reps: usize) -> f64 {
+/// The bandwidth of a lattice of `size` in `precision` in the current pool, GB/s: the kernel's
+/// own pattern and the best probe pattern, each the median of `reps` passes after a warm-up
+/// pass (the roofline the whole-step benchmarks compare against).
+pub fn bandwidth_gbs(size: [usize; 3], precision: Precision, reps: usize) -> (f64, f64) {
     let mut probe = Probe::new(size, precision);
-    probe.sweep();
-    probe.sweep();
-    let samples: Vec<f64> = (0..reps.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            probe.sweep();
-            probe.bytes_per_sweep(size) / t.elapsed().as_secs_f64() / 1e9
-        })
-        .collect();
-    median(&samples)
+    let mut best: f64 = 0.0;
+    let mut rows = 0.0;
+    for p in Pattern::all() {
+        probe.sweep(p);
+        let samples: Vec<f64> = (0..reps.max(1)).map(|_| probe.time(p, 1)).collect();
+        let m = median(&samples);
+        if p == Pattern::Rows {
+            rows = m;
+        }
+        best = best.max(m);
+    }
+    (rows, best)
 }
 
 /// Benchmark the fluid step on a `size` box with `params` (walls moving at U = 0.05, Couette
 /// start, no force field): `reps` timed repetitions of `steps_per_rep` steps after a warm-up,
 /// once in a 1-thread pool and once in a `threads`-thread pool; medians reported. The in-place
-/// bandwidth (19 padded arrays of the lattice's size, read–modify–write row by row, the same
-/// pool) is timed in repetitions interleaved with the kernel's, so a disturbance of the shared
+/// bandwidth (every probe pattern on a second lattice of the same size, the same pool) is timed
+/// in repetitions interleaved with the kernel's, so a disturbance of the shared
 /// machine hits both alike.
 pub fn bench_lbm(
     size: [usize; 3],
@@ -200,22 +237,26 @@ pub fn bench_lbm(
     let steps_per_rep = steps_per_rep.max(1);
     let mut fluid = Fluid::new(size, params, 0.05, false, InitialFlow::Couette);
     let mut probe = Probe::new(size, params.precision);
-    let (s1, b1, _) = pool(1).install(|| time_block(&mut fluid, &mut probe, steps_per_rep, reps));
-    let (sn, bn, cores) =
-        pool(threads).install(|| time_block(&mut fluid, &mut probe, steps_per_rep, reps));
-    let (bw1, bwn) = (median(&b1), median(&bn));
+    let one = pool(1).install(|| time_block(&mut fluid, &mut probe, steps_per_rep, reps));
+    let many = pool(threads).install(|| time_block(&mut fluid, &mut probe, steps_per_rep, reps));
+    let (p1, best1) = one.bandwidth();
+    let (pn, bestn) = many.bandwidth();
     let bpu = fluid.bytes_per_update();
-    let (m1, mn) = (median(&s1), median(&sn));
-    let (l1, ln) = (bw1 * 1e9 / bpu / 1e6, bwn * 1e9 / bpu / 1e6);
+    let (m1, mn) = (median(&one.mlups), median(&many.mlups));
+    let (l1, ln) = (best1 * 1e9 / bpu / 1e6, bestn * 1e9 / bpu / 1e6);
     LbmBenchReport {
         size,
         threads,
-        effective_cores: cores,
+        effective_cores: many.cores,
         mlups: mn,
         mlups_1t: m1,
         bytes_per_update: bpu,
-        bandwidth_gbs: bwn,
-        bandwidth_gbs_1t: bw1,
+        bandwidth_gbs: pn[Pattern::Rows.name()],
+        bandwidth_gbs_1t: p1[Pattern::Rows.name()],
+        bandwidth_best_gbs: bestn,
+        bandwidth_best_gbs_1t: best1,
+        bandwidth_patterns: pn,
+        bandwidth_patterns_1t: p1,
         limit_mlups: ln,
         limit_mlups_1t: l1,
         fraction_of_limit: mn / ln,
@@ -230,8 +271,8 @@ pub fn bench_lbm(
         },
         reps,
         steps_per_rep,
-        mlups_samples: sn,
-        mlups_1t_samples: s1,
+        mlups_samples: many.mlups,
+        mlups_1t_samples: one.mlups,
     }
 }
 
@@ -248,23 +289,38 @@ impl std::fmt::Display for LbmBenchReport {
             "  {:>10} {:>10} {:>12} {:>12} {:>10}",
             "threads", "MLUPS", "bandwidth", "limit", "fraction"
         )?;
+        for (t, m, bw, l, fr) in [
+            (
+                1,
+                r.mlups_1t,
+                r.bandwidth_best_gbs_1t,
+                r.limit_mlups_1t,
+                r.fraction_of_limit_1t,
+            ),
+            (
+                r.threads,
+                r.mlups,
+                r.bandwidth_best_gbs,
+                r.limit_mlups,
+                r.fraction_of_limit,
+            ),
+        ] {
+            writeln!(
+                f,
+                "  {t:>10} {m:>10.1} {bw:>9.1} GB/s {l:>7.1} MLUPS {:>9.0}%",
+                100.0 * fr
+            )?;
+        }
+        let by: Vec<String> = r
+            .bandwidth_patterns
+            .iter()
+            .map(|(k, v)| format!("{k} {:.1}/{v:.1}", r.bandwidth_patterns_1t[k]))
+            .collect();
         writeln!(
             f,
-            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
-            1,
-            r.mlups_1t,
-            r.bandwidth_gbs_1t,
-            r.limit_mlups_1t,
-            100.0 * r.fraction_of_limit_1t
-        )?;
-        writeln!(
-            f,
-            "  {:>10} {:>10.1} {:>9.1} GB/s {:>7.1} MLUPS {:>9.0}%",
+            "  bandwidth is the best pattern's; GB/s with 1/{} threads: {}",
             r.threads,
-            r.mlups,
-            r.bandwidth_gbs,
-            r.limit_mlups,
-            100.0 * r.fraction_of_limit
+            by.join(", ")
         )?;
         writeln!(
             f,"  {} bytes per lattice update; effective cores {:.2}; median of {} repetitions of {} steps", r.bytes_per_update, r.effective_cores, r.reps, r.steps_per_rep)?;

@@ -95,38 +95,28 @@ impl<const L: usize> std::ops::Neg for V<L> {
     }
 }
 
-/// The 19 populations of `L` nodes, collided in place: BGK or TRT, with or without the Guo
-/// source. Pure arithmetic on registers (no memory aliasing).
+/// The collision of `L` nodes, BGK or TRT, with or without the Guo source: `load(q)` gives
+/// `f_q` and `store(q, v)` takes `f*_q`. The moments come from a first pass of loads; then each
+/// opposite pair (a, b) is loaded again and stored, both loads before either store, so `store(a)`
+/// may overwrite what `load(b)` read (as it does in the AA pattern). Loading twice from L1 costs
+/// less than keeping 19 vectors live through the collision, which spills registers.
 #[inline(always)]
 pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
-    f: &mut [V<L>; 19],
+    load: impl Fn(usize) -> V<L>,
+    mut store: impl FnMut(usize, V<L>),
     fx: V<L>,
     fy: V<L>,
     fz: V<L>,
     k: &Coefs,
 ) {
-    let rho = f[0]
-        + f[1]
-        + f[2]
-        + f[3]
-        + f[4]
-        + f[5]
-        + f[6]
-        + f[7]
-        + f[8]
-        + f[9]
-        + f[10]
-        + f[11]
-        + f[12]
-        + f[13]
-        + f[14]
-        + f[15]
-        + f[16]
-        + f[17]
-        + f[18];
-    let jx = (f[1] - f[2]) + (f[7] - f[8]) + (f[9] - f[10]) + (f[11] - f[12]) + (f[13] - f[14]);
-    let jy = (f[3] - f[4]) + (f[7] - f[8]) - (f[9] - f[10]) + (f[15] - f[16]) + (f[17] - f[18]);
-    let jz = (f[5] - f[6]) + (f[11] - f[12]) - (f[13] - f[14]) + (f[15] - f[16]) - (f[17] - f[18]);
+    // Sums as a balanced tree: a chain of 18 dependent additions is what bounded the sweep.
+    let s = |a: usize| load(a) + load(a + 1);
+    let d = |a: usize| load(a) - load(a + 1);
+    let rho =
+        ((load(0) + s(1)) + (s(3) + s(5))) + (((s(7) + s(9)) + (s(11) + s(13))) + (s(15) + s(17)));
+    let jx = ((d(1) + d(7)) + (d(9) + d(11))) + d(13);
+    let jy = ((d(3) + d(7)) - (d(9) - d(15))) + d(17);
+    let jz = ((d(5) + d(11)) - (d(13) - d(15))) - d(17);
     let inv = V::splat(1.0) / rho;
     let (ux, uy, uz) = if FORCE {
         (
@@ -158,27 +148,28 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
     let rm = [rho * (om_m * W[1]), rho * (om_m * W[7])];
     let keep = 1.0 - om_p;
     {
-        let mut v = f[0].fmas(keep, rp[0] * base);
+        let mut v = load(0).fmas(keep, rp[0] * base);
         if FORCE {
             v = uf3.fmas(-(k.src_p * W[0]), v);
         }
-        f[0] = v;
+        store(0, v);
     }
     macro_rules! pair {
         ($a:expr, $b:expr, $g:expr, $c3:expr, $cf3:expr) => {{
             let c3: V<L> = $c3;
             let e = rp[$g] * (c3 * 0.5).fma(c3, base); // ω+ × even equilibrium
+            let (fa, fb) = (load($a), load($b));
             let (mut na, mut nb);
             if TRT {
                 let o = rm[$g - 1] * c3; // ω− × odd equilibrium
-                let np = (f[$a] + f[$b]).fmas(-0.5 * om_p, e);
-                let nm = (f[$a] - f[$b]).fmas(-0.5 * om_m, o);
-                na = f[$a] + np + nm;
-                nb = f[$b] + np - nm;
+                let np = (fa + fb).fmas(-0.5 * om_p, e);
+                let nm = (fa - fb).fmas(-0.5 * om_m, o);
+                na = fa + np + nm;
+                nb = fb + np - nm;
             } else {
                 let o = rp[$g] * c3;
-                na = f[$a].fmas(keep, e + o);
-                nb = f[$b].fmas(keep, e - o);
+                na = fa.fmas(keep, e + o);
+                nb = fb.fmas(keep, e - o);
             }
             if FORCE {
                 let w = [W[0], W[1], W[7]][$g];
@@ -188,8 +179,8 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
                 na = na + (sp + sm);
                 nb = nb + (sp - sm);
             }
-            f[$a] = na;
-            f[$b] = nb;
+            store($a, na);
+            store($b, nb);
         }};
     }
     pair!(1, 2, 1, u3x, f3x);
@@ -203,11 +194,13 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
     pair!(17, 18, 2, u3y - u3z, f3y - f3z);
 }
 
-/// Load `L` consecutive nodes from each of 19 source pointers, collide, store to 19 destination
-/// pointers. Safety: the pointers must be valid for `L` elements, and the 38 ranges must belong
-/// to these `L` nodes only (true by construction of the AA pattern).
+/// Collide `L` nodes in place. `at(q, l)` is where `f_q` of lane `l` is read, and `f*_q` goes
+/// to `at(opp q, l)`, where `f_opp(q)` was read: the AA pattern's exchange, in both of its steps.
+/// `field(c, l)` points to component `c` of lane `l`'s force density (read only with `FIELD`). Lanes
+/// are consecutive nodes along x, except for a row's two wrapped end nodes.
+/// Safety: the pointers must be valid, and these locations must belong to these `L` nodes only
+/// (true by construction of the AA pattern).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn chunk<
     T: Real,
     const L: usize,
@@ -215,58 +208,54 @@ pub(super) unsafe fn chunk<
     const FIELD: bool,
     const TRT: bool,
 >(
-    src: &[*const T; 19],
-    dst: &[*mut T; 19],
-    field: [*const f64; 3],
+    at: impl Fn(usize, usize) -> *mut T,
+    field: impl Fn(usize, usize) -> *const f64,
     body: [f64; 3],
     k: &Coefs,
 ) {
-    let mut f = [V::<L>::splat(0.0); 19];
     #[cfg(target_arch = "x86_64")]
     if PF > 0 && L >= 8 {
-        for p in &src[1..] {
+        for q in 1..19 {
             // SAFETY: prefetch is a hint; it never faults, even past the allocation.
             unsafe {
                 std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    p.wrapping_add(PF * 64 / std::mem::size_of::<T>()) as *const i8,
+                    at(q, 0).wrapping_add(PF * 64 / std::mem::size_of::<T>()) as *const i8,
                 );
             }
         }
     }
-    for q in 0..19 {
-        let p = src[q];
-        let mut v = V(std::array::from_fn(|l| (*p.add(l)).get()));
+    // SAFETY (both closures): see the function's contract; `collide_cell` loads a pair before
+    // storing it.
+    let load = |q: usize| {
+        let v = V(std::array::from_fn(|l| unsafe { *at(q, l) }.get()));
         if T::SHIFT {
-            v = v + W[q];
+            v + W[q]
+        } else {
+            v
         }
-        f[q] = v;
-    }
+    };
+    let store = |q: usize, v: V<L>| {
+        let v = if T::SHIFT { v - W[q] } else { v };
+        for l in 0..L {
+            unsafe { *at(OPP[q], l) = T::put(v.0[l]) };
+        }
+    };
     let (mut fx, mut fy, mut fz) = (V::splat(body[0]), V::splat(body[1]), V::splat(body[2]));
     #[cfg(target_arch = "x86_64")]
     if FORCE && FIELD && PF > 0 && L >= 8 {
-        for p in field {
+        for c in 0..3 {
             // SAFETY: a prefetch hint never faults.
             unsafe {
                 std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    p.wrapping_add(PF * 8) as *const i8,
+                    field(c, 0).wrapping_add(PF * 8) as *const i8,
                 );
             }
         }
     }
     if FORCE && FIELD {
-        fx = fx + V(std::array::from_fn(|l| *field[0].add(l)));
-        fy = fy + V(std::array::from_fn(|l| *field[1].add(l)));
-        fz = fz + V(std::array::from_fn(|l| *field[2].add(l)));
+        fx = fx + V(std::array::from_fn(|l| *field(0, l)));
+        fy = fy + V(std::array::from_fn(|l| *field(1, l)));
+        fz = fz + V(std::array::from_fn(|l| *field(2, l)));
     }
-    collide_cell::<L, FORCE, TRT>(&mut f, fx, fy, fz, k);
-    for q in 0..19 {
-        let mut v = f[q];
-        if T::SHIFT {
-            v = v - W[q];
-        }
-        let p = dst[q];
-        for l in 0..L {
-            *p.add(l) = T::put(v.0[l]);
-        }
-    }
+    collide_cell::<L, FORCE, TRT>(load, store, fx, fy, fz, k);
 }

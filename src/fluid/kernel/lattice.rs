@@ -113,6 +113,35 @@ pub(super) fn drive(
     left
 }
 
+/// Collides the nodes `xs` of a row, [`LANES`] at a time and the rest in smaller chunks:
+/// `slot[q]` points to where `f_q` of node `xs.start` is read, `fp[c]` to component c of the
+/// force density at the row's node 0. Safety: as for [`chunk`], for every node of `xs`.
+#[inline(always)]
+#[allow(clippy::int_plus_one)] // `i + L <= end` reads as "L more nodes fit", also for L = 1
+unsafe fn run<T: Real, const FORCE: bool, const FIELD: bool, const TRT: bool>(
+    slot: &[*mut T; 19],
+    xs: std::ops::Range<usize>,
+    fp: [*const f64; 3],
+    body: [f64; 3],
+    k: &Coefs,
+) {
+    let mut i = xs.start;
+    macro_rules! lanes {
+        ($l:expr) => {
+            while i + $l <= xs.end {
+                let at = |q: usize, l: usize| slot[q].add(i - xs.start + l);
+                let fi = |c: usize, l: usize| fp[c].wrapping_add(i + l);
+                chunk::<T, $l, FORCE, FIELD, TRT>(at, fi, body, k);
+                i += $l;
+            }
+        };
+    }
+    lanes!(LANES);
+    lanes!(4);
+    lanes!(2);
+    lanes!(1);
+}
+
 /// Force input of one sweep: a per-node field (canonical index) and/or a uniform body force.
 #[derive(Clone, Copy)]
 pub(crate) struct ForceIn<'a> {
@@ -182,6 +211,18 @@ impl<T: Real> Lattice<T> {
             ny,
             nz,
         })
+    }
+
+    /// The 19 arrays (ghost layers and padding included) as one slice, with the shape: what the
+    /// bandwidth probe touches.
+    pub(super) fn storage_mut(&mut self) -> (&mut [T], Geom<T>) {
+        let g = self.geom(self.buf[self.off..].as_ptr());
+        (&mut self.buf[self.off..self.off + 19 * self.stride], g)
+    }
+
+    /// Fluid layers.
+    pub(super) fn nz(&self) -> usize {
+        self.nz
     }
 
     /// Bytes held.
@@ -354,7 +395,6 @@ impl<T: Real> Lattice<T> {
         }
     }
 
-    #[allow(clippy::int_plus_one)]
     pub(super) fn sweep_even<const FORCE: bool, const FIELD: bool, const TRT: bool>(
         &mut self,
         k: &Coefs,
@@ -369,33 +409,13 @@ impl<T: Real> Lattice<T> {
             for j in 0..ny {
                 let row = nx * (j + ny * (kz + 1));
                 let crow = nx * (j + ny * kz);
-                let mut src = [std::ptr::null::<T>(); 19];
-                let mut dst = [std::ptr::null_mut::<T>(); 19];
-                let mut i = 0;
+                // f_q is read from array q at x; f*_q goes to array opp(q) at x
+                // SAFETY: offsets within the allocation.
+                let slot: [*mut T; 19] =
+                    std::array::from_fn(|q| unsafe { base.0.add(q * stride + row) });
+                let fp = Self::field_ptrs(&force, crow);
                 // SAFETY: node-local in-place update; each node touches only its own 19 slots.
-                unsafe {
-                    macro_rules! run {
-                        ($l:expr) => {
-                            while i + $l <= nx {
-                                for q in 0..19 {
-                                    src[q] = base.0.add(q * stride + row + i);
-                                    dst[q] = base.0.add(OPP[q] * stride + row + i);
-                                }
-                                let fp = if FIELD {
-                                    Self::field_ptrs(&force, crow + i)
-                                } else {
-                                    [std::ptr::null(); 3]
-                                };
-                                chunk::<T, $l, FORCE, FIELD, TRT>(&src, &dst, fp, body, k);
-                                i += $l;
-                            }
-                        };
-                    }
-                    run!(LANES);
-                    run!(4);
-                    run!(2);
-                    run!(1);
-                }
+                unsafe { run::<T, FORCE, FIELD, TRT>(&slot, 0..nx, fp, body, k) };
             }
         };
         self.drive_planes(plane, base.0, true, force, sink)
@@ -415,74 +435,38 @@ impl<T: Real> Lattice<T> {
             let kk = kz + 1;
             for j in 0..ny {
                 let crow = nx * (j + ny * kz);
-                // Row starts of the source (array opp(q), row of x − c_q) and destination
-                // (array q, row of x + c_q) for each q; x is added per node.
-                let mut srow = [0usize; 19];
-                let mut drow = [0usize; 19];
-                for q in 0..19 {
+                // f_q is read from array opp(q) at x − c_q, and f*_q goes to array q at
+                // x + c_q, where f_opp(q) was read: one slot per q. `srow` is the slot's row start.
+                let srow: [usize; 19] = std::array::from_fn(|q| {
                     let c = C[q];
                     let js = wrap(j as isize - c[1] as isize, ny);
-                    let jd = wrap(j as isize + c[1] as isize, ny);
                     let ks = (kk as isize - c[2] as isize) as usize;
-                    let kd = (kk as isize + c[2] as isize) as usize;
-                    srow[q] = OPP[q] * stride + nx * (js + ny * ks);
-                    drow[q] = q * stride + nx * (jd + ny * kd);
-                }
-                let mut src = [std::ptr::null::<T>(); 19];
-                let mut dst = [std::ptr::null_mut::<T>(); 19];
-                // SAFETY: node x touches exactly {(x + c_q, array q)}: disjoint across nodes.
+                    OPP[q] * stride + nx * (js + ny * ks)
+                });
+                let fp = Self::field_ptrs(&force, crow);
+                // SAFETY: node x touches exactly {(x − c_q, array opp q)}: disjoint across nodes.
                 unsafe {
-                    let wrapped = |i: usize, src: &mut [*const T; 19], dst: &mut [*mut T; 19]| {
-                        for q in 0..19 {
-                            let cx = C[q][0] as isize;
-                            let is = wrap(i as isize - cx, nx);
-                            let id = wrap(i as isize + cx, nx);
-                            src[q] = base.0.add(srow[q] + is);
-                            dst[q] = base.0.add(drow[q] + id);
-                        }
+                    // the row's two end nodes, with x wrapped, as the lanes of one chunk
+                    let end = |i: usize| -> [*mut T; 19] {
+                        std::array::from_fn(|q| {
+                            base.0
+                                .add(srow[q] + wrap(i as isize - C[q][0] as isize, nx))
+                        })
                     };
-                    // interior nodes: x offsets folded into per-row pointers once
-                    let mut sp = [std::ptr::null::<T>(); 19];
-                    let mut dp = [std::ptr::null_mut::<T>(); 19];
-                    for q in 0..19 {
-                        let cx = C[q][0] as isize;
-                        sp[q] = base.0.add(srow[q] + 1).offset(-cx);
-                        dp[q] = base.0.add(drow[q] + 1).offset(cx);
+                    let ends = [end(0), end(nx - 1)];
+                    let xs = [0, nx - 1];
+                    let fe = |c: usize, l: usize| fp[c].wrapping_add(xs[l]);
+                    if nx == 1 {
+                        chunk::<T, 1, FORCE, FIELD, TRT>(|q, _| ends[0][q], fe, body, k);
+                    } else {
+                        chunk::<T, 2, FORCE, FIELD, TRT>(|q, l| ends[l][q], fe, body, k);
                     }
-                    let direct = |i: usize, src: &mut [*const T; 19], dst: &mut [*mut T; 19]| {
-                        for q in 0..19 {
-                            src[q] = sp[q].add(i - 1);
-                            dst[q] = dp[q].add(i - 1);
-                        }
-                    };
-                    let fp = |i: usize| {
-                        if FIELD {
-                            Self::field_ptrs(&force, crow + i)
-                        } else {
-                            [std::ptr::null(); 3]
-                        }
-                    };
-                    // first node of the row (wrapped)
-                    wrapped(0, &mut src, &mut dst);
-                    chunk::<T, 1, FORCE, FIELD, TRT>(&src, &dst, fp(0), body, k);
-                    if nx > 1 {
-                        let mut i = 1;
-                        macro_rules! run {
-                            ($l:expr) => {
-                                while i + $l < nx {
-                                    direct(i, &mut src, &mut dst);
-                                    chunk::<T, $l, FORCE, FIELD, TRT>(&src, &dst, fp(i), body, k);
-                                    i += $l;
-                                }
-                            };
-                        }
-                        run!(LANES);
-                        run!(4);
-                        run!(2);
-                        run!(1);
-                        wrapped(nx - 1, &mut src, &mut dst);
-                        chunk::<T, 1, FORCE, FIELD, TRT>(&src, &dst, fp(nx - 1), body, k);
-                    }
+                    // interior nodes: the x offset folded into the slot's pointer at node 1 (so
+                    // that it stays inside the storage)
+                    let slot: [*mut T; 19] = std::array::from_fn(|q| {
+                        base.0.add(srow[q] + 1).offset(-(C[q][0] as isize))
+                    });
+                    run::<T, FORCE, FIELD, TRT>(&slot, 1..nx - 1, fp, body, k);
                 }
             }
         };
@@ -528,25 +512,4 @@ impl<T: Real> Lattice<T> {
         }
         (mom[0], mom[1])
     }
-}
-
-/// The in-place read–modify–write pattern of the kernel without its arithmetic: every node of the
-/// padded lattice's fluid layers gets each of its 19 values scaled, row by row (19 concurrent
-/// streams), parallel over z layers. Used by the benchmark to measure the attainable bandwidth.
-pub(crate) fn touch_in_place<T: Real>(lat: &mut Lattice<T>, s: f64) {
-    let (nx, ny, nz, stride) = (lat.nx, lat.ny, lat.nz, lat.stride);
-    let base = SharedPtr(unsafe { lat.buf.as_mut_ptr().add(lat.off) });
-    (0..nz).into_par_iter().for_each(move |kz| {
-        let base = base;
-        for j in 0..ny {
-            let row = nx * (j + ny * (kz + 1));
-            for q in 0..19 {
-                // SAFETY: disjoint rows per task.
-                let r = unsafe { std::slice::from_raw_parts_mut(base.0.add(q * stride + row), nx) };
-                for v in r.iter_mut() {
-                    *v = T::put(v.get() * s);
-                }
-            }
-        }
-    });
 }

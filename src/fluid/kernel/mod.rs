@@ -33,12 +33,14 @@
 
 mod collide;
 mod lattice;
+mod probe;
 mod velocity;
 
 pub(crate) use collide::Coefs;
 use collide::*;
 use lattice::*;
-pub(crate) use lattice::{touch_in_place, ForceIn, Lattice};
+pub(crate) use lattice::{ForceIn, Lattice};
+pub(crate) use probe::Pattern;
 pub(crate) use velocity::VelocityOut;
 use velocity::*;
 
