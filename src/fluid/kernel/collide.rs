@@ -147,6 +147,8 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
     ];
     let rm = [rho * (om_m * W[1]), rho * (om_m * W[7])];
     let keep = 1.0 - om_p;
+    // TRT's weights of f_a and its opposite f_b (1 − ω and 0 when ω− = ω+: BGK's bits)
+    let (a1, a2) = (1.0 - 0.5 * (om_p + om_m), 0.5 * (om_m - om_p));
     {
         let mut v = load(0).fmas(keep, rp[0] * base);
         if FORCE {
@@ -161,11 +163,10 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
             let (fa, fb) = (load($a), load($b));
             let (mut na, mut nb);
             if TRT {
+                // f*_a = f_a − ω+ (f+ − e+) − ω− (f− − e−) = a1 f_a + a2 f_b + ω+ e+ + ω− e−
                 let o = rm[$g - 1] * c3; // ω− × odd equilibrium
-                let np = (fa + fb).fmas(-0.5 * om_p, e);
-                let nm = (fa - fb).fmas(-0.5 * om_m, o);
-                na = fa + np + nm;
-                nb = fb + np - nm;
+                na = fa.fmas(a1, fb.fmas(a2, e + o));
+                nb = fb.fmas(a1, fa.fmas(a2, e - o));
             } else {
                 let o = rp[$g] * c3;
                 na = fa.fmas(keep, e + o);
