@@ -7,9 +7,9 @@ use ratatui::buffer::Buffer;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::Color;
 use ratatui::symbols::Marker;
-use ratatui::text::{Line, Span};
+use ratatui::text::Span;
 use ratatui::widgets::canvas::{self, Canvas, Context, Points};
-use ratatui::widgets::{Block, Borders, Paragraph, Widget};
+use ratatui::widgets::{Paragraph, Widget};
 
 use super::app::{App, Effect, Level};
 use super::keys::Action;
@@ -160,12 +160,7 @@ pub(super) fn render_suspension(app: &App, pal: Palette, area: Rect, buf: &mut B
             if off { " off" } else { "" }
         )
     };
-    let mut block = Block::default()
-        .borders(Borders::ALL)
-        .title(Span::styled(title, pal.title()));
-    if let Some(c) = super::sweep::countdown(app) {
-        block = block.title_bottom(Line::from(Span::styled(c, pal.fg(Color::Yellow))));
-    }
+    let block = super::sweep::panel(app, pal, title);
     let inner = block.inner(area);
     block.render(area, buf);
     if inner.width < 6 || inner.height < 4 {

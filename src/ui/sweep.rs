@@ -14,8 +14,20 @@ use super::app::App;
 use super::view::{num, Palette};
 use crate::io::sweep::{CROSSOVER, JEFFERY};
 
+/// A bordered panel titled `title`, with the countdown of the sweep point under way (if any)
+/// as its bottom title.
+pub fn panel(app: &App, pal: Palette, title: String) -> Block<'static> {
+    let block = Block::default()
+        .borders(Borders::ALL)
+        .title(Span::styled(title, pal.title()));
+    match countdown(app) {
+        Some(c) => block.title_bottom(Line::from(Span::styled(c, pal.fg(Color::Yellow)))),
+        None => block,
+    }
+}
+
 /// The countdown of the sweep point under way, for a panel's bottom title.
-pub fn countdown(app: &App) -> Option<String> {
+fn countdown(app: &App) -> Option<String> {
     let s = app.frame.as_ref()?.sweep.as_ref()?;
     let what = if s.settling { "settle" } else { "average" };
     let point = match s.point {
@@ -27,12 +39,7 @@ pub fn countdown(app: &App) -> Option<String> {
 
 /// Draws the phase panel into `area`.
 pub fn render_phase(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
-    let mut block = Block::default()
-        .borders(Borders::ALL)
-        .title(Span::styled(" phase: ▲▼● ω̄/γ̇ ◆ Q_> vs Ca* ", pal.title()));
-    if let Some(c) = countdown(app) {
-        block = block.title_bottom(Line::from(Span::styled(c, pal.fg(Color::Yellow))));
-    }
+    let block = panel(app, pal, " phase: ▲▼● ω̄/γ̇ ◆ Q_> vs Ca* ".into());
     let inner = block.inner(area);
     let points: Vec<_> = app
         .sweep_points

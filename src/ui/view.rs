@@ -255,12 +255,7 @@ fn render_cell(app: &App, pal: Palette, area: Rect, buf: &mut Buffer) {
     } else {
         " cell ".to_string()
     };
-    let mut block = Block::default()
-        .borders(Borders::ALL)
-        .title(Span::styled(title, pal.title()));
-    if let Some(c) = super::sweep::countdown(app) {
-        block = block.title_bottom(Line::from(Span::styled(c, pal.fg(Color::Yellow))));
-    }
+    let block = super::sweep::panel(app, pal, title);
     let inner = block.inner(area);
     let outline = app.frame.as_ref().map(|f| &f.outline[..]).unwrap_or(&[]);
     if outline.is_empty() || inner.width < 4 || inner.height < 3 {

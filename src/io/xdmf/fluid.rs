@@ -35,11 +35,8 @@ pub fn write(dir: &Path, world: &World) -> Result<Vec<PathBuf>, super::super::Io
     h5.f64s("density", &[nz, ny, nx], rho);
     let h5_path = dir.join(DATA_FILE);
     super::write_h5(&h5_path, h5)?;
-    let item = |dims: &str, path: &str| {
-        format!(
-            "<DataItem Dimensions=\"{dims}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{DATA_FILE}:{path}</DataItem>"
-        )
-    };
+    let item =
+        |dims: &str, path: &str| super::data_item(dims, "Float", 8, &format!("{DATA_FILE}:{path}"));
     let xml = format!(
         r#"<?xml version="1.0" encoding="utf-8"?>
 <!-- rheoscope {version}: {name}, lattice at step {step}, strain {strain}. Heavy data in {DATA_FILE}. -->
@@ -52,12 +49,8 @@ pub fn write(dir: &Path, world: &World) -> Result<Vec<PathBuf>, super::super::Io
         <DataItem Dimensions="3" NumberType="Float" Precision="8" Format="XML">0.5 0.5 0.5</DataItem>
         <DataItem Dimensions="3" NumberType="Float" Precision="8" Format="XML">1 1 1</DataItem>
       </Geometry>
-      <Attribute Name="velocity" AttributeType="Vector" Center="Node">
-        {vel}
-      </Attribute>
-      <Attribute Name="density" AttributeType="Scalar" Center="Node">
-        {rho}
-      </Attribute>
+{vel}
+{rho}
     </Grid>
   </Domain>
 </Xdmf>
@@ -66,8 +59,18 @@ pub fn write(dir: &Path, world: &World) -> Result<Vec<PathBuf>, super::super::Io
         name = super::escape(&world.plan.name),
         step = world.step,
         strain = world.strain,
-        vel = item(&format!("{nz} {ny} {nx} 3"), "/velocity"),
-        rho = item(&format!("{nz} {ny} {nx}"), "/density"),
+        vel = super::attribute(
+            6,
+            "velocity",
+            "Vector",
+            &item(&format!("{nz} {ny} {nx} 3"), "/velocity")
+        ),
+        rho = super::attribute(
+            6,
+            "density",
+            "Scalar",
+            &item(&format!("{nz} {ny} {nx}"), "/density")
+        ),
     );
     let xdmf = dir.join(INDEX);
     super::super::write_atomic(&xdmf, xml.as_bytes())?;

@@ -126,11 +126,7 @@ fn index_xml(
         .map(|c| (c.x.len(), c.reference.triangles.len() * c.n_cells))
         .unwrap_or((0, 0));
     let by_strain = matches!(world.plan.run.mesh_every, Some(MeshEvery::Strain(_)));
-    let item = |dims: &str, ty: &str, prec: u8, at: &str| {
-        format!(
-            "<DataItem Dimensions=\"{dims}\" NumberType=\"{ty}\" Precision=\"{prec}\" Format=\"HDF\">{at}</DataItem>"
-        )
-    };
+    let item = data_item;
     let vector = |f: &str, name: &str| item(&format!("{n} 3"), "Float", 8, &format!("{f}:/{name}"));
     let mut grids = String::new();
     for fr in frames {
@@ -140,6 +136,7 @@ fn index_xml(
         } else {
             format!("{}", fr.step)
         };
+        let pos = vector(&f, "position");
         let _ = write!(
             grids,
             r#"      <Grid Name="step {step}" GridType="Uniform">
@@ -152,18 +149,7 @@ fn index_xml(
         <Geometry GeometryType="XYZ">
           {pos}
         </Geometry>
-        <Attribute Name="position" AttributeType="Vector" Center="Node">
-          {pos}
-        </Attribute>
-        <Attribute Name="velocity" AttributeType="Vector" Center="Node">
-          {vel}
-        </Attribute>
-        <Attribute Name="force" AttributeType="Vector" Center="Node">
-          {force}
-        </Attribute>
-        <Attribute Name="cell" AttributeType="Scalar" Center="Node">
-          {cell}
-        </Attribute>
+{attrs}
       </Grid>
 "#,
             step = fr.step,
@@ -174,10 +160,18 @@ fn index_xml(
                 4,
                 &format!("{topology}:/triangles")
             ),
-            pos = vector(&f, "position"),
-            vel = vector(&f, "velocity"),
-            force = vector(&f, "force"),
-            cell = item(&format!("{n}"), "Int", 4, &format!("{f}:/cell")),
+            attrs = [
+                attribute(8, "position", "Vector", &pos),
+                attribute(8, "velocity", "Vector", &vector(&f, "velocity")),
+                attribute(8, "force", "Vector", &vector(&f, "force")),
+                attribute(
+                    8,
+                    "cell",
+                    "Scalar",
+                    &item(&format!("{n}"), "Int", 4, &format!("{f}:/cell"))
+                ),
+            ]
+            .join("\n"),
         );
     }
     let cadence = world
@@ -201,6 +195,22 @@ fn index_xml(
         count = frames.len(),
         cadence = escape(&cadence),
         time = if by_strain { "strain" } else { "step" },
+    )
+}
+
+/// An XDMF `DataItem` that points to the HDF5 dataset `at` (`file:/path`).
+fn data_item(dims: &str, ty: &str, prec: u8, at: &str) -> String {
+    format!(
+        "<DataItem Dimensions=\"{dims}\" NumberType=\"{ty}\" Precision=\"{prec}\" Format=\"HDF\">{at}</DataItem>"
+    )
+}
+
+/// A node-centred XDMF `Attribute` of `kind` ("Vector" or "Scalar") holding `item`, indented
+/// by `indent` spaces (its three lines, without a final newline).
+fn attribute(indent: usize, name: &str, kind: &str, item: &str) -> String {
+    let pad = " ".repeat(indent);
+    format!(
+        "{pad}<Attribute Name=\"{name}\" AttributeType=\"{kind}\" Center=\"Node\">\n{pad}  {item}\n{pad}</Attribute>"
     )
 }
 
