@@ -109,7 +109,7 @@ pub(super) fn collide_cell<const L: usize, const FORCE: bool, const TRT: bool>(
     fz: V<L>,
     k: &Coefs,
 ) {
-    // Sums as a balanced tree: a chain of 18 dependent additions is what bounded the sweep.
+    // Sums as a balanced tree: a chain of 18 dependent additions would bound the sweep.
     let s = |a: usize| load(a) + load(a + 1);
     let d = |a: usize| load(a) - load(a + 1);
     let rho =
