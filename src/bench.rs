@@ -3,6 +3,8 @@
 
 use std::time::Instant;
 
+pub mod ranks;
+
 use serde::Serialize;
 
 use crate::contact::PairList;
@@ -232,7 +234,7 @@ fn pair_stats(world: &World) -> (u64, usize) {
 
 /// Times `steps` steps of a world after a short warm-up; returns (ms per step, stage times,
 /// contact pair-list rebuilds during the timed steps).
-fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes, u64) {
+pub(crate) fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes, u64) {
     for _ in 0..3 {
         world.step();
     }
@@ -254,6 +256,7 @@ fn time_world(world: &mut World, steps: usize) -> (f64, StageTimes, u64) {
         &mut st.interpolate,
         &mut st.advect,
         &mut st.observe,
+        &mut st.exchange,
     ] {
         *v /= n;
     }
@@ -337,7 +340,7 @@ pub fn step(
 
 /// The world `bench step` and `bench ibm` time: a suspension on the timing lattice (packing the
 /// paper's boxes takes minutes), anything else as a run builds it; with a line saying which.
-fn timing_world(plan: &Plan, size: [usize; 3]) -> Result<(World, String), String> {
+pub(crate) fn timing_world(plan: &Plan, size: [usize; 3]) -> Result<(World, String), String> {
     let suspension = plan.cells.as_ref().is_some_and(|c| {
         c.wall_layer || !matches!(c.population, crate::preset::Population::Count(1))
     });

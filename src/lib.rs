@@ -37,6 +37,7 @@ pub mod bench;
 pub mod check;
 pub mod contact;
 pub mod coupling;
+pub mod decomp;
 pub mod fluid;
 pub mod headless;
 pub mod io;

@@ -75,6 +75,9 @@ enum Cmd {
         /// Continue from a snapshot (snapshot-<step>.h5); PRESET may be left out
         #[arg(long, value_name = "FILE")]
         resume: Option<PathBuf>,
+        /// Under mpirun: the ranks along x and y (default: the grid whose blocks pad least)
+        #[arg(long, value_name = "PXxPY")]
+        ranks_grid: Option<String>,
     },
     /// Validate a preset, print the derived numbers and the stability verdict
     Check {
@@ -281,6 +284,12 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             resume,
             autosave,
         }) => {
+            if rheoscope::decomp::comm::ranks() > 1 {
+                return Err(AppError::BadInput(format!(
+                    "the workbench runs in one process, not under mpirun ({} ranks here); start `rheoscope tui` alone, or use `mpirun -n P rheoscope run PRESET`",
+                    rheoscope::decomp::comm::ranks()
+                )));
+            }
             // The workbench says where the results went; 130 after Ctrl-C.
             let req = RunRequest {
                 preset: preset.unwrap_or_else(|| DEFAULT_PRESET.into()),
@@ -305,7 +314,18 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
             force,
             quiet,
             resume,
+            ranks_grid,
         }) => {
+            let ranks_grid = ranks_grid
+                .map(|g| rheoscope::decomp::Grid::parse(&g))
+                .transpose()
+                .map_err(AppError::BadInput)?;
+            if let Some(g) = ranks_grid.filter(|g| g.ranks() != rheoscope::decomp::comm::ranks()) {
+                return Err(AppError::BadInput(format!(
+                    "--ranks-grid {}x{} needs {} ranks but this run has {}; start it with `mpirun -n {} rheoscope run ...`",
+                    g.px, g.py, g.ranks(), rheoscope::decomp::comm::ranks(), g.ranks()
+                )));
+            }
             let preset = match (preset, &resume) {
                 (Some(p), _) => p,
                 (None, Some(_)) => String::new(),
@@ -323,6 +343,7 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 max_seconds: None,
                 resume,
                 threads: None,
+                ranks_grid,
             })
         }
         Some(Cmd::Check {
@@ -427,6 +448,20 @@ fn main_inner(cli: Cli) -> Result<(), AppError> {
                 BenchWhat::Membrane => {
                     let r = rheoscope::bench::membrane(917, 9, threads, 5);
                     print_report(json, &r);
+                    Ok(())
+                }
+                BenchWhat::Step if rheoscope::decomp::comm::ranks() > 1 => {
+                    let preset = preset.unwrap_or_else(|| DEFAULT_PRESET.into());
+                    let r = rheoscope::bench::ranks::step(
+                        &preset,
+                        &bench_overrides(&common)?,
+                        steps.max(1),
+                        None,
+                    )
+                    .map_err(AppError::BadInput)?;
+                    if let Some(r) = r {
+                        print_report(json, &r);
+                    }
                     Ok(())
                 }
                 BenchWhat::Step => {
@@ -619,11 +654,60 @@ fn print_report<R: serde::Serialize + std::fmt::Display>(json: bool, r: &R) {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match main_inner(cli) {
+    if let Err(e) = start_ranks(&cli) {
+        // Every rank fails alike here: the first speaks.
+        if rheoscope::decomp::comm::launched_rank() == 0 {
+            rheoscope::note!("error: {e}");
+        }
+        return ExitCode::from(e.code() as u8);
+    }
+    let code = match main_inner(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // Only rank 0 speaks for a run over several ranks.
+        Err(e) if rheoscope::decomp::comm::rank() != 0 => ExitCode::from(e.code() as u8),
         Err(e) => {
             rheoscope::note!("error: {e}");
             ExitCode::from(e.code() as u8)
         }
+    };
+    // Ends MPI where the run did not take the transport (one rank, or another command).
+    drop(rheoscope::decomp::comm::take());
+    code
+}
+
+/// Under an MPI launcher: joins the other ranks (a build with the `mpi` feature) or refuses
+/// (a build without it would run the same simulation once per rank).
+fn start_ranks(cli: &Cli) -> Result<(), AppError> {
+    let launched = rheoscope::decomp::comm::launched_ranks();
+    let spreads = matches!(
+        cli.command,
+        Some(Cmd::Run { .. })
+            | Some(Cmd::Tui { .. })
+            | Some(Cmd::Bench {
+                what: BenchWhat::Step,
+                ..
+            })
+    );
+    #[cfg(feature = "mpi")]
+    if spreads || launched > 1 {
+        let mpi = rheoscope::decomp::mpi::Mpi::init()
+            .ok_or_else(|| AppError::BadInput("MPI could not be initialised".into()))?;
+        rheoscope::decomp::mpi::on_panic_abort();
+        rheoscope::decomp::comm::install(Box::new(mpi));
+        if !spreads && rheoscope::decomp::comm::ranks() > 1 {
+            return Err(AppError::BadInput(
+                "only `rheoscope run` and `bench step` spread over MPI ranks; start other commands without mpirun"
+                    .into(),
+            ));
+        }
+        return Ok(());
     }
+    #[cfg(not(feature = "mpi"))]
+    let _ = spreads;
+    if launched > 1 {
+        return Err(AppError::BadInput(format!(
+            "started as one of {launched} MPI ranks, but this rheoscope was built without MPI; build it with `cargo build --release --features mpi` (needs an MPI library and libclang), or run it without mpirun"
+        )));
+    }
+    Ok(())
 }

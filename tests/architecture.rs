@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 /// The layers, bottom first: a module may name the modules of the layers below its own, none
 /// of its own layer (so `fluid` and `membrane` never see each other) and none above.
 const LAYERS: &[&[&str]] = &[
-    &["units", "stability_map", "mem"],
+    &["units", "stability_map", "mem", "decomp"],
     &["fluid", "membrane"],
     &["contact", "coupling"],
     &["preset"],

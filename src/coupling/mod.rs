@@ -8,6 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::decomp::Window;
+
 /// The discrete delta function δ(r) = φ(r_x) φ(r_y) φ(r_z).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Kernel {
@@ -85,7 +87,7 @@ impl Kernel {
     /// First node index (in node coordinates, before wrapping) of the support around `x`
     /// (a position in lattice units; node i at i + ½).
     #[inline(always)]
-    fn first(&self, x: f64) -> i64 {
+    pub fn first(&self, x: f64) -> i64 {
         let r = x - 0.5;
         match self {
             Kernel::Phi2 => r.floor() as i64,
@@ -117,19 +119,22 @@ pub struct Stencil<const N: usize> {
 }
 
 impl<const N: usize> Stencil<N> {
+    /// No nodes yet: every index 0, every weight 0.
+    const EMPTY: Self = Stencil {
+        ix: [0; N],
+        iy: [0; N],
+        iz: [0; N],
+        wx: [0.0; N],
+        wy: [0.0; N],
+        wz: [0.0; N],
+    };
+
     /// The stencil of a vertex at `pos` in a box of `size`. Inlined, so that the stencil lives
     /// in registers inside the spreading and interpolation loops.
     #[inline(always)]
     pub fn new(pos: [f64; 3], size: [usize; 3]) -> Self {
         let kernel = const { Kernel::from_points(N as u8) };
-        let mut s = Stencil {
-            ix: [0; N],
-            iy: [0; N],
-            iz: [0; N],
-            wx: [0.0; N],
-            wy: [0.0; N],
-            wz: [0.0; N],
-        };
+        let mut s = Self::EMPTY;
         for (d, (idx, w)) in [
             (0usize, (&mut s.ix, &mut s.wx)),
             (1, (&mut s.iy, &mut s.wy)),
@@ -152,13 +157,53 @@ impl<const N: usize> Stencil<N> {
                 }
             }
         }
-        let (k0, top) = (kernel.first(pos[2]), size[2] as i64 - 1);
+        s.set_z(pos[2], size[2]);
+        s
+    }
+
+    /// The stencil of a vertex at global `pos` on a local lattice of `size` that holds the
+    /// nodes of `win`: the weights of [`Stencil::new`] (the same bits: they depend on the
+    /// position and the global node only), local indices, and weight 0 at the nodes the
+    /// window does not hold (index 0: a zero weight adds nothing). None when the window holds
+    /// none of its nodes.
+    #[inline(always)]
+    pub fn windowed(pos: [f64; 3], size: [usize; 3], win: &Window) -> Option<Self> {
+        let kernel = const { Kernel::from_points(N as u8) };
+        let mut s = Self::EMPTY;
+        for (d, (idx, w)) in [
+            (0usize, (&mut s.ix, &mut s.wx)),
+            (1, (&mut s.iy, &mut s.wy)),
+        ] {
+            let i0 = kernel.first(pos[d]);
+            let mut held = false;
+            for m in 0..N {
+                let g = i0.saturating_add(m as i64);
+                if let Some(l) = win.local(d, g) {
+                    w[m] = kernel.phi(pos[d] - (g as f64 + 0.5));
+                    idx[m] = l;
+                    held = true;
+                }
+            }
+            if !held {
+                return None;
+            }
+        }
+        s.set_z(pos[2], size[2]);
+        Some(s)
+    }
+
+    /// The z indices and weights: cut at the walls, renormalised.
+    #[inline(always)]
+    fn set_z(&mut self, z: f64, nz: usize) {
+        let kernel = const { Kernel::from_points(N as u8) };
+        let s = self;
+        let (k0, top) = (kernel.first(z), nz as i64 - 1);
         let mut sum = 0.0;
         for m in 0..N {
             // Saturating: a vertex at an infinite z (a run blown up) stays in its slab's planes.
             let k = k0.saturating_add(m as i64);
             if (0..=top).contains(&k) {
-                s.wz[m] = kernel.phi(pos[2] - (k as f64 + 0.5));
+                s.wz[m] = kernel.phi(z - (k as f64 + 0.5));
                 sum += s.wz[m];
             }
             s.iz[m] = k.clamp(0, top) as usize;
@@ -168,7 +213,6 @@ impl<const N: usize> Stencil<N> {
                 s.wz[m] /= sum;
             }
         }
-        s
     }
 
     /// Visits every node of the stencil with its linear index and weight.
@@ -274,17 +318,34 @@ impl Coupler {
         fy: &mut [f64],
         fz: &mut [f64],
     ) {
+        self.spread_in(kernel, size, None, positions, forces, [fx, fy, fz]);
+    }
+
+    /// [`Coupler::spread`] on a local lattice of `size` that holds the nodes of `win` (None:
+    /// the whole box): each node gets the terms of the vertices whose stencil reaches it, in
+    /// the order and with the bits of the whole box.
+    pub fn spread_in(
+        &mut self,
+        kernel: Kernel,
+        size: [usize; 3],
+        win: Option<&Window>,
+        positions: &[[f64; 3]],
+        forces: &[[f64; 3]],
+        [fx, fy, fz]: [&mut [f64]; 3],
+    ) {
         match kernel {
-            Kernel::Phi2 => self.spread_n::<2>(size, positions, forces, fx, fy, fz),
-            Kernel::Phi3 => self.spread_n::<3>(size, positions, forces, fx, fy, fz),
-            Kernel::Phi4 => self.spread_n::<4>(size, positions, forces, fx, fy, fz),
+            Kernel::Phi2 => self.spread_n::<2>(size, win, positions, forces, fx, fy, fz),
+            Kernel::Phi3 => self.spread_n::<3>(size, win, positions, forces, fx, fy, fz),
+            Kernel::Phi4 => self.spread_n::<4>(size, win, positions, forces, fx, fy, fz),
         }
     }
 
-    /// [`Coupler::spread`] with the kernel of support N.
+    /// [`Coupler::spread_in`] with the kernel of support N.
+    #[allow(clippy::too_many_arguments)]
     fn spread_n<const N: usize>(
         &mut self,
         size: [usize; 3],
+        win: Option<&Window>,
         positions: &[[f64; 3]],
         forces: &[[f64; 3]],
         fx: &mut [f64],
@@ -383,7 +444,13 @@ impl Coupler {
                         let plane0 = s * SLAB;
                         for &v in &order[starts[s]..starts[s + 1]] {
                             let v = v as usize;
-                            let st = Stencil::<N>::new(positions[v], size);
+                            let st = match win {
+                                None => Stencil::<N>::new(positions[v], size),
+                                Some(w) => match Stencil::<N>::windowed(positions[v], size, w) {
+                                    Some(st) => st,
+                                    None => continue,
+                                },
+                            };
                             let f = forces[v];
                             // The x weights and the force per value of the stencil's N
                             // interleaved nodes, for rows that do not wrap in x: their 3N
@@ -543,17 +610,32 @@ impl Coupler {
         positions: &[[f64; 3]],
         out: &mut [[f64; 3]],
     ) {
+        self.interpolate_in(kernel, size, None, positions, out);
+    }
+
+    /// [`Coupler::interpolate`] on a local lattice of `size` that holds the nodes of the
+    /// window, for the vertices flagged in its mask only (the others' `out` is left as it is):
+    /// the same bits as in the whole box where the local velocity is right.
+    pub fn interpolate_in(
+        &mut self,
+        kernel: Kernel,
+        size: [usize; 3],
+        part: Option<(&Window, &[bool])>,
+        positions: &[[f64; 3]],
+        out: &mut [[f64; 3]],
+    ) {
         match kernel {
-            Kernel::Phi2 => self.interpolate_n::<2>(size, positions, out),
-            Kernel::Phi3 => self.interpolate_n::<3>(size, positions, out),
-            Kernel::Phi4 => self.interpolate_n::<4>(size, positions, out),
+            Kernel::Phi2 => self.interpolate_n::<2>(size, part, positions, out),
+            Kernel::Phi3 => self.interpolate_n::<3>(size, part, positions, out),
+            Kernel::Phi4 => self.interpolate_n::<4>(size, part, positions, out),
         }
     }
 
-    /// [`Coupler::interpolate`] with the kernel of support N.
+    /// [`Coupler::interpolate_in`] with the kernel of support N.
     fn interpolate_n<const N: usize>(
         &mut self,
         size: [usize; 3],
+        part: Option<(&Window, &[bool])>,
         positions: &[[f64; 3]],
         out: &mut [[f64; 3]],
     ) {
@@ -564,7 +646,8 @@ impl Coupler {
             self.rows.len() == ny * nz
                 && self.u.len() == layer * nz
                 && out.len() == positions.len()
-                && self.order.len() == positions.len(),
+                && self.order.len() == positions.len()
+                && part.is_none_or(|(_, serve)| serve.len() == positions.len()),
             "interpolate: call spread at the same positions first, and step the fluid into velocity_out"
         );
         let (order, starts, u) = (&self.order[..], &self.starts[..], &self.u[..]);
@@ -584,12 +667,15 @@ impl Coupler {
         (0..slabs).into_par_iter().step_by(per).for_each(|s0| {
             let mine = &order[starts[s0]..starts[(s0 + per).min(slabs)]];
             for (k, &v) in mine.iter().enumerate() {
+                if part.is_some_and(|(_, serve)| !serve[v as usize]) {
+                    continue;
+                }
                 // The velocity is mostly in memory (written by the fluid's sweep): for φ2 ask
                 // for the rows of the vertex PREFETCH places ahead (bench ibm: 17 → 12–14 ms).
                 // Wider kernels' neighbouring vertices share most of their rows, and there the
                 // prefetches measured no gain.
                 #[cfg(target_arch = "x86_64")]
-                if let Some(&w) = mine.get(k + PREFETCH).filter(|_| N == 2) {
+                if let Some(&w) = mine.get(k + PREFETCH).filter(|_| N == 2 && part.is_none()) {
                     let at = corner(&positions[w as usize]);
                     for c in 0..N {
                         for b in 0..N {
@@ -607,7 +693,14 @@ impl Coupler {
                         }
                     }
                 }
-                let st = Stencil::<N>::new(positions[v as usize], size);
+                let st = match part {
+                    None => Stencil::<N>::new(positions[v as usize], size),
+                    // A served vertex's stencil lies in the window (`Decomp::owner_of`).
+                    Some((w, _)) => match Stencil::<N>::windowed(positions[v as usize], size, w) {
+                        Some(st) => st,
+                        None => continue,
+                    },
+                };
                 let mut acc = [0.0; 3];
                 for c in 0..N {
                     for b in 0..N {

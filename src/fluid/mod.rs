@@ -211,6 +211,60 @@ macro_rules! with_lat {
     };
 }
 
+/// A sum whose result does not depend on the order of its terms: each term is cut to a
+/// multiple of 2⁻⁸⁰ and added as an integer (terms of 2²⁴ or more, or not finite, are added as
+/// floats, so a blow-up still shows). The wall momentum is summed so, node by node: the same
+/// bits for any thread count and any split of the walls among processes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExactSum {
+    fixed: i128,
+    rest: f64,
+}
+
+impl ExactSum {
+    const SCALE: f64 = (1u128 << 80) as f64;
+
+    /// Adds a term.
+    #[inline]
+    pub fn add(&mut self, v: f64) {
+        if v.abs() < (1 << 24) as f64 {
+            self.fixed = self.fixed.wrapping_add((v * Self::SCALE) as i128);
+        } else {
+            self.rest += v;
+        }
+    }
+
+    /// Adds another sum's terms.
+    pub fn merge(&mut self, o: ExactSum) {
+        self.fixed = self.fixed.wrapping_add(o.fixed);
+        self.rest += o.rest;
+    }
+
+    /// The sum, rounded once.
+    pub fn value(&self) -> f64 {
+        self.fixed as f64 / Self::SCALE + self.rest
+    }
+
+    /// The sum as three floats (bit patterns) for a transport of floats.
+    pub fn to_words(self) -> [f64; 3] {
+        let f = self.fixed as u128;
+        [
+            f64::from_bits((f >> 64) as u64),
+            f64::from_bits(f as u64),
+            self.rest,
+        ]
+    }
+
+    /// Inverse of [`ExactSum::to_words`].
+    pub fn from_words(w: &[f64]) -> ExactSum {
+        let f = ((w[0].to_bits() as u128) << 64) | w[1].to_bits() as u128;
+        ExactSum {
+            fixed: f as i128,
+            rest: w[2],
+        }
+    }
+}
+
 /// The fluid: populations, walls, optional force field.
 pub struct Fluid {
     size: [usize; 3],
@@ -220,6 +274,10 @@ pub struct Fluid {
     store: Store,
     steps: u64,
     wall_stress: f64,
+    /// The nodes [x0, x1, y0, y1] whose wall momentum is counted (a block of a larger box).
+    wall_region: [usize; 4],
+    /// Their momentum handed to the (bottom, top) wall in the last step.
+    wall_sums: [ExactSum; 2],
 }
 
 impl Fluid {
@@ -275,6 +333,8 @@ impl Fluid {
             store,
             steps: 0,
             wall_stress: 0.0,
+            wall_region: [0, nx, 0, ny],
+            wall_sums: [ExactSum::default(); 2],
         };
         let layer = nx * ny;
         with_lat!(&mut fluid.store, lat => {
@@ -358,11 +418,50 @@ impl Fluid {
         let swapped = self.steps % 2 == 1;
         let force = force_in(&self.force, self.params.body_force);
         let u = self.wall_speed;
+        let region = self.wall_region;
         let (bottom, top) =
-            with_lat!(&mut self.store, lat => lat.step(swapped, trt, &k, force, u, out));
-        let area = (self.size[0] * self.size[1]) as f64;
-        self.wall_stress = (bottom - top) / (2.0 * area);
+            with_lat!(&mut self.store, lat => lat.step(swapped, trt, &k, force, u, out, region));
+        self.set_wall_sums([bottom, top]);
         self.steps += 1;
+    }
+
+    /// The wall momentum of the last step from the nodes of [`Fluid::count_walls_in`].
+    pub fn wall_sums(&self) -> [ExactSum; 2] {
+        self.wall_sums
+    }
+
+    /// Sets the wall momentum of the last step (a whole box's, from the sums of its blocks)
+    /// and with it [`Fluid::wall_stress`].
+    pub fn set_wall_sums(&mut self, sums: [ExactSum; 2]) {
+        let area = (self.size[0] * self.size[1]) as f64;
+        self.wall_sums = sums;
+        self.wall_stress = (sums[0].value() - sums[1].value()) / (2.0 * area);
+    }
+
+    /// Counts the wall momentum of the nodes [x0, x1) × [y0, y1) only (a block of a larger
+    /// box; its padding belongs to other blocks).
+    pub fn count_walls_in(&mut self, region: [usize; 4]) {
+        self.wall_region = region;
+    }
+
+    /// Appends the 19 populations of each of the `n` nodes from (i, j, k) on along x (wrapping)
+    /// to `out`, in the order of [`Fluid::populations`].
+    pub fn read_run(&self, at: [usize; 3], n: usize, out: &mut Vec<f64>) {
+        let s = self.swapped();
+        with_lat!(&self.store, lat => lat.read_run(at, n, s, out));
+    }
+
+    /// Sets the populations of the nodes from (i, j, k) on along x from `src` (19 per node, as
+    /// [`Fluid::read_run`] gives them).
+    pub fn write_run(&mut self, at: [usize; 3], src: &[f64]) {
+        let s = self.swapped();
+        with_lat!(&mut self.store, lat => lat.write_run(at, src, s));
+    }
+
+    /// Sets the step counter without touching the storage: the populations are about to be
+    /// written in full in the layout of the new parity.
+    pub fn relabel_steps(&mut self, steps: u64) {
+        self.steps = steps;
     }
 
     /// Steps done since construction (or since [`Fluid::set_steps_done`]).

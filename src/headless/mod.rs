@@ -46,6 +46,10 @@ pub enum AppError {
     /// Not an error: a scene without time stepping finished and wrote its results here (exit 0).
     #[error("results in {0}")]
     Done(String),
+    /// Not an error: this process was a rank other than 0 of a distributed run, which rank 0
+    /// reported (exit 0).
+    #[error("served rank 0")]
+    Served,
     /// Writing results failed, or the run folder is unusable or in use (exit 5).
     #[error("{0}")]
     Io(#[from] io::IoError),
@@ -74,7 +78,7 @@ impl AppError {
             AppError::Interrupted { signal, .. } => 128 + signal,
             AppError::Io(_) => 5,
             AppError::Partial(_) => 6,
-            AppError::Done(_) => 0,
+            AppError::Done(_) | AppError::Served => 0,
         }
     }
 }
@@ -104,6 +108,8 @@ pub struct RunRequest {
     pub resume: Option<PathBuf>,
     /// Threads of the run's own pool (None: the process's global pool).
     pub threads: Option<usize>,
+    /// `--ranks-grid`: the ranks along x and y of a run under MPI (None: chosen).
+    pub ranks_grid: Option<crate::decomp::Grid>,
 }
 
 /// Loads the plan of a request, applying `--steps`, `--strain` and `--seed`.
@@ -246,7 +252,19 @@ pub fn resume_world(req: &RunRequest, snapshot: &Path) -> Result<(World, Observe
 
 /// A headless run from start to finish. Returns the outcome and the run folder.
 pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
-    let (world, observer) = match req.resume.as_deref() {
+    // The ranks other than 0 of a distributed run build the same world silently, then follow.
+    let follower = crate::decomp::comm::rank() != 0;
+    let quiet_req;
+    let req = if follower {
+        quiet_req = RunRequest {
+            quiet: true,
+            ..req.clone()
+        };
+        &quiet_req
+    } else {
+        req
+    };
+    let (mut world, observer) = match req.resume.as_deref() {
         Some(snap) => {
             let (w, o) = resume_world(req, snap)?;
             (w, Some(o))
@@ -267,6 +285,18 @@ pub fn run(req: &RunRequest) -> Result<(Outcome, PathBuf), AppError> {
             (w, None)
         }
     };
+    if let Some(comm) = crate::decomp::comm::take().filter(|c| c.size() > 1) {
+        crate::scene::part::Part::attach(&mut world, comm, req.ranks_grid)
+            .map_err(AppError::BadInput)?;
+        if follower {
+            signals::leave_to_rank_0();
+            world.serve();
+            return Err(AppError::Served);
+        }
+        if let (Some(p), false) = (world.part.as_ref(), req.quiet) {
+            note!("rheoscope: {}", p.describe());
+        }
+    }
     let plan = world.plan.clone();
     let total = plan.total_steps();
     let dir = io::run_dir(req.out.as_deref(), &plan.name)?;

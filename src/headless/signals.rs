@@ -63,3 +63,9 @@ pub fn name(sig: i32) -> &'static str {
         _ => "a signal",
     }
 }
+
+/// A rank other than 0 of a distributed run: the signals are caught and left to rank 0, which
+/// stops the run at a step boundary and ends the other ranks itself.
+pub fn leave_to_rank_0() {
+    pending_flag();
+}

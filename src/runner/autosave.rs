@@ -31,7 +31,7 @@ impl Autosave {
         &mut self,
         every: Duration,
         dir: &std::path::Path,
-        world: &World,
+        world: &mut World,
         observer: &Observer,
         events: &Sender<Event>,
     ) {
@@ -39,6 +39,7 @@ impl Autosave {
             return;
         }
         self.last = Instant::now();
+        world.sync();
         match crate::io::snapshot::write(dir, world, observer) {
             Ok(p) => {
                 if let Some(old) = self.previous.take().filter(|old| *old != p) {
@@ -66,7 +67,7 @@ impl Periodic {
     pub(super) fn maybe(
         &mut self,
         dir: &std::path::Path,
-        world: &World,
+        world: &mut World,
         observer: &Observer,
         events: &Sender<Event>,
     ) {
@@ -74,6 +75,7 @@ impl Periodic {
         if every == 0 || !world.step.is_multiple_of(every) {
             return;
         }
+        world.sync();
         match crate::io::snapshot::write(dir, world, observer) {
             Ok(p) => {
                 self.written.push_back(p.clone());

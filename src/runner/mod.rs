@@ -320,6 +320,7 @@ pub fn run_loop_with(
     let mut health_scratch = HealthScratch::default();
     let mut health_issue: Option<String> = None;
     let mut last_good = Some(GoodState::of(&world, &observer));
+    world.keep();
     let mut next_keep = world.step + KEEP_EVERY;
     let mut warned: Vec<&'static str> = Vec::new();
     let mut autosave = Autosave::default();
@@ -365,6 +366,7 @@ pub fn run_loop_with(
                 }
                 Some(Command::Sweep(None)) => sweeper.stop(&events),
                 Some(Command::Snapshot) => {
+                    world.sync();
                     match crate::io::snapshot::write(&opts.out_dir, &world, &observer) {
                         Ok(p) => {
                             let _ = events.send(Event::Snapshot(p));
@@ -375,6 +377,7 @@ pub fn run_loop_with(
                     }
                 }
                 Some(Command::Export) => {
+                    world.sync();
                     let reason = StopReason::Completed;
                     let results = RunResults {
                         world: &world,
@@ -444,11 +447,11 @@ pub fn run_loop_with(
             break StopReason::Completed;
         }
         if let Some(every) = opts.autosave {
-            autosave.maybe(every, &opts.out_dir, &world, &observer, &events);
+            autosave.maybe(every, &opts.out_dir, &mut world, &observer, &events);
         }
         // Periodic snapshots (`run.snapshot_every`); the one at the end is the caller's.
         if world.step > start_step {
-            periodic.maybe(&opts.out_dir, &world, &observer, &events);
+            periodic.maybe(&opts.out_dir, &mut world, &observer, &events);
         }
         while next_sched < schedule.len() && world.strain >= schedule[next_sched].at_strain {
             let changes: Vec<Override> = schedule[next_sched]
@@ -480,10 +483,12 @@ pub fn run_loop_with(
         time_since += dt;
         steps_since += 1;
         if world.step.is_multiple_of(health_limits.every) {
+            world.sync();
             if let Some(issue) = health::check(&world, &health_limits, &mut health_scratch) {
                 // Back to the last good state: that is what goes to disk.
                 if let Some(good) = last_good.take() {
                     good.restore(&mut world, &mut observer);
+                    world.restore_kept();
                 }
                 let _ = events.send(Event::Health(issue.to_string()));
                 health_issue = Some(issue.to_string());
@@ -491,8 +496,18 @@ pub fn run_loop_with(
             }
             if world.step >= next_keep {
                 last_good = Some(GoodState::of(&world, &observer));
+                world.keep();
                 next_keep = world.step + KEEP_EVERY;
             }
+        }
+        // A distributed run's view of the fluid, where the observer samples it.
+        let last = !opts.open_ended && world.step == opts.total_steps;
+        if last
+            || world
+                .step
+                .is_multiple_of(world.plan.run.sample_every.max(1))
+        {
+            world.sync();
         }
         if let Some(s) = observer.after_step(&world).cloned() {
             let _ = events.send(Event::Sample(s.clone()));
@@ -526,6 +541,7 @@ pub fn run_loop_with(
             time_since = Duration::ZERO;
         }
     };
+    world.sync();
     warn_new(&observer, &world, &mut warned, &events);
     let _ = events.send(Event::Finished(reason));
     Outcome {

@@ -7,6 +7,7 @@
 pub mod cells;
 pub mod health;
 pub mod overlap;
+pub mod part;
 pub mod placement;
 pub mod stretch;
 
@@ -46,6 +47,8 @@ pub struct StageTimes {
     pub interpolate: f64,
     /// Advecting vertices.
     pub advect: f64,
+    /// A distributed run's exchanges: the blocks' padding and the vertices' velocities.
+    pub exchange: f64,
     /// Observables.
     pub observe: f64,
     /// Steps these times cover.
@@ -72,6 +75,10 @@ pub struct World {
     pub timers: Option<StageTimes>,
     /// Immersed-boundary work kept between steps (slab bins, written rows, node velocities).
     pub coupler: Coupler,
+    /// A run over several ranks: this rank's block of the lattice and the transport (None in
+    /// one process). On rank 0 `fluid` is then the whole box as of the last
+    /// [`World::sync`]; on the others it is None.
+    pub part: Option<Box<part::Part>>,
 }
 
 impl World {
@@ -128,6 +135,7 @@ impl World {
             strain: 0.0,
             timers: None,
             coupler: Coupler::default(),
+            part: None,
         })
     }
 
@@ -153,6 +161,9 @@ impl World {
 
     /// Advances one time step.
     pub fn step(&mut self) {
+        if self.part.is_some() {
+            return part::step(self);
+        }
         let mut lap = Lap::new(self.timers.is_some());
         let Some(fluid) = self.fluid.as_mut() else {
             return;
@@ -160,26 +171,16 @@ impl World {
         let size = fluid.size();
         if let Some(c) = self.cells.as_mut() {
             // (1) membrane and contact forces from the current positions
-            crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
-            lap.add(self.timers.as_mut().map(|t| &mut t.membrane));
-            contact::wall_forces(&self.contact, size[2] as f64, &c.x, &mut c.f);
-            if let Some(pairs) = c.pairs.as_mut() {
-                // Cell–cell repulsion (only scenes with several cells have a pair list); the
-                // imposed shear of one step is the list's reference motion.
-                let nv = c.model.n_vertices();
-                let shear = self.plan.shear_rate();
-                c.min_distance = if self.contact.surface {
-                    pairs.surface_forces(&self.contact, &c.rings, &c.x, shear, &mut c.f)
-                } else {
-                    pairs.forces(&self.contact, nv, &c.x, shear, &mut c.f)
-                };
-            }
-            if c.wall_cells > 0 {
-                let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();
-                contact::anchor_forces(c.wall_spring, &c.x[start..], &c.anchors, &mut c.f[start..]);
-                c.measure_anchor_load(self.kernel, size);
-            }
-            lap.add(self.timers.as_mut().map(|t| &mut t.contact));
+            let shear = self.plan.shear_rate();
+            cell_forces(
+                c,
+                &self.contact,
+                self.kernel,
+                shear,
+                size,
+                &mut lap,
+                &mut self.timers,
+            );
             // (2) spread them to the lattice
             let ff = fluid
                 .force_field_mut()
@@ -209,21 +210,13 @@ impl World {
             self.coupler.interpolate(self.kernel, size, &c.x, &mut c.u);
             lap.add(self.timers.as_mut().map(|t| &mut t.interpolate));
             // (6) explicit Euler advection
-            c.x.par_iter_mut()
-                .zip(c.u.par_iter())
-                .with_min_len(8192)
-                .for_each(|(x, u)| {
-                    x[0] += u[0];
-                    x[1] += u[1];
-                    x[2] += u[2];
-                });
-            // Wall-layer anchors move with their wall: bottom −U, top +U per step.
-            let (uw, half) = (fluid.wall_speed(), size[2] as f64 / 2.0);
-            for a in c.anchors.iter_mut() {
-                a[0] += if a[2] < half { -uw } else { uw };
-            }
+            advect(c, fluid.wall_speed(), size);
             lap.add(self.timers.as_mut().map(|t| &mut t.advect));
         }
+        self.count_step();
+    }
+
+    fn count_step(&mut self) {
         if let Some(t) = self.timers.as_mut() {
             t.steps += 1;
         }
@@ -279,7 +272,11 @@ impl World {
             }
             cells.wall_spring = c.wall_spring;
         }
-        if let Some(f) = self.fluid.as_mut() {
+        if let Some(p) = self.part.as_mut() {
+            p.adopt(changes);
+        }
+        let local = self.part.as_mut().map(|p| p.local_mut());
+        for f in self.fluid.as_mut().into_iter().chain(local) {
             f.set_wall_speed(new.wall_speed());
             if new.fluid.tau != self.plan.fluid.tau {
                 f.set_tau(new.fluid.tau);
@@ -297,6 +294,54 @@ impl World {
             .collect();
         self.plan = new;
         what.join(", ")
+    }
+}
+
+/// Membrane, wall, cell–cell and anchor forces at the current positions (stage 1 of a step).
+fn cell_forces(
+    c: &mut Cells,
+    contact: &ContactParams,
+    kernel: Kernel,
+    shear: f64,
+    size: [usize; 3],
+    lap: &mut Lap,
+    timers: &mut Option<StageTimes>,
+) {
+    crate::membrane::batch_forces(&c.model, &c.x, &mut c.f, &mut c.energy);
+    lap.add(timers.as_mut().map(|t| &mut t.membrane));
+    contact::wall_forces(contact, size[2] as f64, &c.x, &mut c.f);
+    if let Some(pairs) = c.pairs.as_mut() {
+        // Cell–cell repulsion (only scenes with several cells have a pair list); the
+        // imposed shear of one step is the list's reference motion.
+        let nv = c.model.n_vertices();
+        c.min_distance = if contact.surface {
+            pairs.surface_forces(contact, &c.rings, &c.x, shear, &mut c.f)
+        } else {
+            pairs.forces(contact, nv, &c.x, shear, &mut c.f)
+        };
+    }
+    if c.wall_cells > 0 {
+        let start = (c.n_cells - c.wall_cells) * c.model.n_vertices();
+        contact::anchor_forces(c.wall_spring, &c.x[start..], &c.anchors, &mut c.f[start..]);
+        c.measure_anchor_load(kernel, size);
+    }
+    lap.add(timers.as_mut().map(|t| &mut t.contact));
+}
+
+/// Explicit Euler advection of the vertices (stage 6); wall-layer anchors move with their
+/// wall: bottom −U, top +U per step.
+fn advect(c: &mut Cells, wall_speed: f64, size: [usize; 3]) {
+    c.x.par_iter_mut()
+        .zip(c.u.par_iter())
+        .with_min_len(8192)
+        .for_each(|(x, u)| {
+            x[0] += u[0];
+            x[1] += u[1];
+            x[2] += u[2];
+        });
+    let half = size[2] as f64 / 2.0;
+    for a in c.anchors.iter_mut() {
+        a[0] += if a[2] < half { -wall_speed } else { wall_speed };
     }
 }
 

@@ -199,6 +199,7 @@ pub fn run_or_resume(
                 max_seconds: None,
                 resume: Some(snap),
                 threads: req.threads,
+                ranks_grid: None,
             };
             (run, Source::Resumed(step))
         }

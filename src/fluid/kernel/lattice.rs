@@ -308,7 +308,8 @@ impl<T: Real> Lattice<T> {
         force: ForceIn<'_>,
         u_wall: f64,
         out: Option<VelocityOut<'_>>,
-    ) -> (f64, f64) {
+        region: [usize; 4],
+    ) -> (ExactSum, ExactSum) {
         let (nx, ny, nz) = (self.nx, self.ny, self.nz);
         let sink = out.map(|o| {
             assert!(
@@ -321,7 +322,7 @@ impl<T: Real> Lattice<T> {
             }
         });
         let left = self.sweep(swapped, trt, k, force, sink);
-        let mom = self.walls(!swapped, u_wall);
+        let mom = self.walls(!swapped, u_wall, region);
         if let Some(sink) = sink {
             let g = self.geom(self.buf[self.off..].as_ptr());
             left.into_par_iter().for_each(|p| {
@@ -475,15 +476,24 @@ impl<T: Real> Lattice<T> {
 
     /// Half-way bounce-back at both walls after a sweep; `swapped_after` is the layout the sweep
     /// produced (true after an even sweep). Bottom wall velocity (−u, 0, 0), top (+u, 0, 0), wall
-    /// density ρ0 = 1. Returns the x-momentum handed to the (bottom, top) wall during this step.
-    pub fn walls(&mut self, swapped_after: bool, u: f64) -> (f64, f64) {
+    /// density ρ0 = 1. Returns the x-momentum handed to the (bottom, top) wall during this step
+    /// by the nodes of `region` ([x0, x1, y0, y1]), each node's share summed exactly.
+    pub fn walls(
+        &mut self,
+        swapped_after: bool,
+        u: f64,
+        region: [usize; 4],
+    ) -> (ExactSum, ExactSum) {
         let (nx, ny, nz, stride) = (self.nx, self.ny, self.nz, self.stride);
         let off = self.off;
-        let mut mom = [0.0f64; 2];
+        let mut mom = [ExactSum::default(); 2];
+        let inside = |i: usize, j: usize| {
+            (region[0]..region[1]).contains(&i) && (region[2]..region[3]).contains(&j)
+        };
         for (side, (kk, cz, uw)) in [(1usize, -1i32, -u), (nz, 1, u)].into_iter().enumerate() {
-            let mut m = 0.0;
             for j in 0..ny {
                 for i in 0..nx {
+                    let mut m = 0.0;
                     let x = i + nx * (j + ny * kk);
                     for q in 0..19 {
                         let c = C[q];
@@ -506,10 +516,60 @@ impl<T: Real> Lattice<T> {
                             m += c[0] as f64 * (2.0 * fs - delta);
                         }
                     }
+                    if inside(i, j) {
+                        mom[side].add(m);
+                    }
                 }
             }
-            mom[side] = m;
         }
         (mom[0], mom[1])
+    }
+
+    /// Appends the populations of the `n` nodes from fluid node (i, j, k) on along x
+    /// (canonical direction order per node, as [`Lattice::node`]) to `out`.
+    pub fn read_run(&self, [i, j, k]: [usize; 3], n: usize, swapped: bool, out: &mut Vec<f64>) {
+        let at = out.len();
+        out.resize(at + 19 * n, 0.0);
+        let dst = &mut out[at..];
+        for q in 0..19 {
+            let (base, mut col) = self.run_slots(q, [i, j, k], swapped);
+            for a in 0..n {
+                dst[19 * a + q] = self.buf[base + col].get() + shift::<T>(q);
+                col += 1;
+                if col == self.nx {
+                    col = 0;
+                }
+            }
+        }
+    }
+
+    /// Sets the populations of the `n` nodes from fluid node (i, j, k) on along x from `src`
+    /// (the layout of [`Lattice::read_run`]).
+    pub fn write_run(&mut self, [i, j, k]: [usize; 3], src: &[f64], swapped: bool) {
+        let n = src.len() / 19;
+        for q in 0..19 {
+            let (base, mut col) = self.run_slots(q, [i, j, k], swapped);
+            for a in 0..n {
+                self.buf[base + col] = T::put(src[19 * a + q] - shift::<T>(q));
+                col += 1;
+                if col == self.nx {
+                    col = 0;
+                }
+            }
+        }
+    }
+
+    /// Where `f_q` of fluid node (i, j, k) is: the start of its storage row (offset included)
+    /// and the column, which steps by one (wrapping) along the row's nodes.
+    fn run_slots(&self, q: usize, [i, j, k]: [usize; 3], swapped: bool) -> (usize, usize) {
+        let (nx, ny, kk) = (self.nx, self.ny, k + 1);
+        if !swapped {
+            return (self.off + q * self.stride + nx * (j + ny * kk), i);
+        }
+        let c = C[q];
+        let col = wrap(i as isize - c[0] as isize, nx);
+        let jj = wrap(j as isize - c[1] as isize, ny);
+        let kq = (kk as isize - c[2] as isize) as usize;
+        (self.off + OPP[q] * self.stride + nx * (jj + ny * kq), col)
     }
 }

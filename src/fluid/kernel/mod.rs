@@ -44,7 +44,7 @@ pub(crate) use probe::Pattern;
 pub(crate) use velocity::VelocityOut;
 use velocity::*;
 
-use super::{C, OPP, W};
+use super::{ExactSum, C, OPP, W};
 // The sweep's workers share the lattice through a `SharedPtr` (see the module doc for why the
 // accesses of different nodes never overlap).
 use crate::SharedPtr;

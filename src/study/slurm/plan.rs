@@ -67,6 +67,7 @@ impl PlannedRun {
             max_seconds: None,
             resume: None,
             threads,
+            ranks_grid: None,
         }
     }
 
