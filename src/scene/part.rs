@@ -357,7 +357,7 @@ impl Part {
         });
     }
 
-    /// Back to the kept state; false if nothing was kept.
+    /// Back to the kept state: the step and strain it was kept at, or None if nothing was kept.
     fn restore(&mut self, world_cells: Option<&mut super::Cells>) -> Option<(u64, f64)> {
         let k = self.kept.as_ref()?;
         let [lx, ly, nz] = self.decomp.local_size();
